@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'vm_control'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='vm developers',
+    maintainer_email='vm@example.org',
+    description='Virtual-mechanism dual-arm control.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'vm-sim = vm_control.sim_cli:main',
+        ],
+    },
+)

@@ -1,0 +1,19 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>vm_fri_mock</name>
+  <version>0.1.0</version>
+  <description>The hardware side of vm: FRI 1.x codec, KRC mock, FRI bridge node, mobile-base mock.</description>
+  <maintainer email="vm@example.org">vm developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>vm_msgs_py</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
