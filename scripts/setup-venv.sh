@@ -18,3 +18,9 @@ if [ ! -f "$stamp" ] || [ requirements.txt -nt "$stamp" ] || [ -n "$(find src -n
     -e src/vm_msgs_py -e src/vm_control -e src/vm_fri_mock
   touch "$stamp"
 fi
+# setup.cfg puts console scripts in .venv/lib/<pkg>/ (where `ros2 run <pkg> <exe>` looks, as
+# ament_python wants); link them into .venv/bin/ too so that they are on the venv's PATH.
+for exe in .venv/lib/vm_*/*; do
+  [ -x "$exe" ] || continue
+  ln -sf "../lib/$(basename "$(dirname "$exe")")/$(basename "$exe")" ".venv/bin/$(basename "$exe")"
+done

@@ -1,0 +1,46 @@
+# The paper's simulation (Likar, Nemec, Zlajpah, ICINCO 2012, section 4): a KUKA LWR 4 on a fixed
+# support and a Mitsubishi PA10-7C on a Nomad XR4000 that drives a circle on the floor, winding
+# wool on a spool. Virtual mechanism: 3 prismatic joints x, y, z (x0 = q0, J0 = I).
+# Units: m, rad, s. World frame: floor, z up.
+name: sim_lwr_pa10_mobile
+description: LWR 4 (fixed) + PA10-7C on a moving Nomad XR4000, wool winding
+arms:
+  arm1:
+    robot: lwr4
+    namespace: left_arm
+    base: {xyz: [0.0, 0.0, 0.6]}          # on a 0.6 m support, facing +x
+    # flange 0.6 m ahead and 0.5 m above the base, tool axis horizontal (+x)
+    q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]
+  arm2:
+    robot: pa10
+    namespace: right_arm
+    mobile_base:
+      robot: xr4000                       # arm mount 0.60 m above the floor (assumption, see URDF)
+      start: [1.5, 0.0, 3.14159265358979]   # x, y, theta: facing the LWR, tools 0.3 m apart
+      motion: {type: circle, radius: 0.10, period_s: 20.0, center_direction: 1.5707963267949, heading: fixed, ramp_s: 2.0}
+    q_init: [0.0054, 0.2713, -0.0062, 1.8487, -0.0011, -0.5492, 0.0026]   # a guess; closed by IK at start
+grasp:
+  T01: {xyz: [0, 0, 0], rpy: [0, 0, 0]}               # the mechanism base is arm 1's flange
+  T02: {xyz: [0, 0, 0], rpy: [3.14159265358979, 0, 0]} # arm 2's flange faces arm 1's: Rx(pi)
+mechanism:
+  task: joints
+  joints:
+    - {name: x, type: prismatic, axis: x}
+    - {name: y, type: prismatic, axis: y}
+    - {name: z, type: prismatic, axis: z}
+  q_init: [0.0, 0.0, 0.3]                 # the wool guide 0.3 m along the spool axis
+trajectory:
+  type: wool_winding                      # in the T0 frame: circle in x-y, back and forth along z
+  radius: 0.05
+  period_s: 4.0
+  z_amplitude: 0.10
+  z_period_s: 20.0
+  ramp_s: 1.0
+controller:
+  rate_hz: 500
+  priority: extended                      # extended (paper eq. 28) | strict (closure first)
+  gains: {task_kp: 20.0, closure_kp: 20.0, closure_ko: 20.0}   # [1/s]
+  weights: {arm1: 1.0, mechanism: 1.0, arm2: 1.0}             # diagonal of W
+  damping: {sigma_threshold: 0.04, damping_max: 0.04}
+  nullspace: {rest_gain: 1.0, limit_gain: 5.0}                # [1/s]
+  limit_margin: 0.1                                           # [rad]

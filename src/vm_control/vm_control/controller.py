@@ -1,0 +1,136 @@
+"""The virtual-mechanism controller: references and measurements in, joint velocities out.
+
+Closed loop of the paper's section 3: feed-forward + P on positions, quaternion error on
+orientation, for the mechanism-task rows and the closure rows; the IK of ``ik.py``; q0 integrated
+here as controller state. Pure numpy + pinocchio: the ROS node converts messages and calls ``step``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vm_control.errors import ConfigError
+from vm_control.frames import orientation_error
+from vm_control.ik import ExtendedJacobianIk
+from vm_control.limits import JointLimits
+from vm_control.virtual_robot import VirtualRobot
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Proportional gains of the closed loop [1/s]."""
+
+    task_kp: float = 20.0       # mechanism task rows
+    closure_kp: float = 20.0    # closure rows, position
+    closure_ko: float = 20.0    # closure rows, orientation (quaternion error)
+
+    def __post_init__(self) -> None:
+        for name in ('task_kp', 'closure_kp', 'closure_ko'):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ConfigError(f'gains.{name}: must be a finite value >= 0 [1/s], got {value}')
+
+
+@dataclass(frozen=True)
+class NullSpaceSettings:
+    """The free vector xi: pull to a rest posture plus joint-limit avoidance [1/s]."""
+
+    rest_gain: float = 1.0
+    limit_gain: float = 5.0
+
+
+@dataclass
+class ControlStep:
+    """What one step computed: commands, the state it integrated and what it saw."""
+
+    dq1: np.ndarray           # [rad/s] command to arm 1
+    dq2: np.ndarray           # [rad/s] command to arm 2
+    dq0: np.ndarray           # mechanism joint rates
+    q0: np.ndarray            # mechanism joints after this step's integration
+    x0_ref: np.ndarray        # task reference
+    x0: np.ndarray            # task value of the controller's q0 (before integration)
+    T_b1_b2: np.ndarray       # closure actual: FK of the virtual robot (measured q1, q2)
+    closure_error_m: float
+    closure_error_rad: float
+    sigma_min: float
+    damping: float
+    saturated: int
+
+
+class VmController:
+    """Tracks a mechanism-task trajectory while keeping the chain closed on the base-2 reference."""
+
+    def __init__(self, vr: VirtualRobot, trajectory, ik: ExtendedJacobianIk, limits: JointLimits,
+                 gains: Gains = Gains(), nullspace: NullSpaceSettings = NullSpaceSettings(),
+                 q_rest: np.ndarray | None = None) -> None:
+        if trajectory.dim != vr.mechanism.task_dim:
+            raise ConfigError(f'trajectory has {trajectory.dim} task coordinates, the mechanism task '
+                              f'{vr.mechanism.task!r} has {vr.mechanism.task_dim}')
+        self.vr = vr
+        self.trajectory = trajectory
+        self.ik = ik
+        self.limits = limits
+        self.gains = gains
+        self.nullspace = nullspace
+        self.q_rest = q_rest
+        self._rest_mask = np.ones(vr.p)
+        self._rest_mask[vr.s0] = 0.0          # no posture pull on the virtual joints
+        self._J_task = np.zeros((vr.mechanism.task_dim, vr.p))
+        self.q0: np.ndarray | None = None
+        self.x0_start: np.ndarray | None = None
+
+    def start(self, q1: np.ndarray, q2: np.ndarray, T_b1_b2: np.ndarray,
+              q0_guess: np.ndarray | None = None) -> np.ndarray:
+        """Find q0 from the measured configuration and anchor the trajectory there (t = 0)."""
+        q1 = self.vr.arm1.check_q(q1, 'q1')
+        q2 = self.vr.arm2.check_q(q2, 'q2')
+        self.q0 = self.measured_q0(q1, q2, T_b1_b2, q0_guess)
+        T0s = self.vr.mechanism.fk(self.q0)
+        self.x0_start = self.vr.mechanism.task_value(self.q0, T0s)
+        if self.q_rest is None:
+            self.q_rest = self.vr.join(q1, self.q0, q2)
+        return self.q0.copy()
+
+    def measured_q0(self, q1: np.ndarray, q2: np.ndarray, T_b1_b2: np.ndarray,
+                    q0_guess: np.ndarray | None = None) -> np.ndarray:
+        """The q0 that the measured arms and base pose imply (least squares for < 6 joints)."""
+        T0s = self.vr.mechanism_pose_from(q1, q2, T_b1_b2)
+        guess = self.q0 if q0_guess is None else q0_guess
+        return self.vr.mechanism.inverse(T0s, guess)
+
+    def step(self, t: float, q1: np.ndarray, q2: np.ndarray, T_ref: np.ndarray, V_ref: np.ndarray,
+             dt: float) -> ControlStep:
+        """One control cycle at time t [s] since start; integrates q0 over dt [s].
+
+        ``T_ref``: reference pose of base 2 in base 1; ``V_ref``: its velocity (linear of the base-2
+        origin, angular; both in base 1) as feed-forward. q1, q2 are trusted (validated upstream).
+        """
+        if self.q0 is None:
+            raise RuntimeError('VmController.step before start(): q0 is unknown')
+        vr, g = self.vr, self.gains
+        q_r = np.concatenate([q1, self.q0, q2])
+        kin = vr.kinematics(q_r)
+
+        x0 = vr.mechanism.task_value(self.q0, kin.T0s)
+        x0_ref, v0_ref = self.trajectory.sample(t, self.x0_start)
+        self._J_task[:, vr.s0] = vr.mechanism.task_jacobian(kin.J0s)
+        v_task = v0_ref + g.task_kp * (x0_ref - x0)
+
+        T = kin.T_b1_b2
+        e_p = T_ref[:3, 3] - T[:3, 3]
+        e_o = orientation_error(T_ref[:3, :3], T[:3, :3])
+        v_closure = V_ref + np.concatenate([g.closure_kp * e_p, g.closure_ko * e_o])
+
+        xi = (self.nullspace.rest_gain * self._rest_mask * (self.q_rest - q_r)
+              + self.limits.avoidance(q_r, self.nullspace.limit_gain))
+        lo, hi = self.limits.velocity_bounds(q_r)
+        res = self.ik.solve(self._J_task, v_task, kin.J_r, v_closure, xi, lo, hi)
+
+        dq0 = res.dq[vr.s0]
+        self.q0 = self.q0 + dq0 * dt
+        return ControlStep(dq1=res.dq[vr.s1], dq2=res.dq[vr.s2], dq0=dq0, q0=self.q0, x0_ref=x0_ref, x0=x0,
+                           T_b1_b2=T, closure_error_m=float(np.linalg.norm(e_p)),
+                           closure_error_rad=2.0 * float(np.arcsin(min(np.linalg.norm(e_o) / 2.0, 1.0))),
+                           sigma_min=res.sigma_min, damping=res.damping, saturated=res.saturated)

@@ -1,0 +1,47 @@
+"""Joint limits as velocity bounds and as a null-space pull, for the IK.
+
+Inside a margin of width ``margin`` before a hard position limit, the velocity allowed towards
+that limit falls linearly to zero at the limit; away from it the joint may always move at full
+speed. Zero velocity is therefore always allowed, also for a joint that starts inside its margin
+or beyond its limit, which can then only move back. With ``margin > dq_max * dt`` an Euler step
+never crosses a limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Position limits [rad or m] and velocity limits [rad/s or m/s] of the virtual robot's joints."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    dq_max: np.ndarray
+    margin: np.ndarray      # [rad or m] width of the slow-down zone before each position limit
+
+    def velocity_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) with lo <= 0 <= hi: velocity limits, tapered to 0 at the position limits."""
+        with np.errstate(invalid='ignore'):
+            up = np.clip((self.upper - q) / self.margin, 0.0, 1.0)
+            down = np.clip((q - self.lower) / self.margin, 0.0, 1.0)
+        up[np.isnan(up)] = 1.0      # infinite limits
+        down[np.isnan(down)] = 1.0
+        return -self.dq_max * down, self.dq_max * up
+
+    def avoidance(self, q: np.ndarray, gain: float) -> np.ndarray:
+        """Null-space velocity [1/s * rad] pushing joints out of their margins, 0 elsewhere."""
+        into_upper = np.maximum(q - (self.upper - self.margin), 0.0)
+        into_lower = np.maximum((self.lower + self.margin) - q, 0.0)
+        push = gain * (into_lower - into_upper)
+        push[~np.isfinite(push)] = 0.0
+        return push
+
+    def violations(self, q: np.ndarray, dq: np.ndarray, tol: float = 1e-9) -> int:
+        """How many joints are beyond a position limit or a velocity limit."""
+        beyond_position = (q < self.lower - tol) | (q > self.upper + tol)
+        beyond_velocity = np.abs(dq) > self.dq_max * (1.0 + tol)
+        return int(np.count_nonzero(beyond_position | beyond_velocity))
