@@ -52,11 +52,20 @@ class ControlStep:
     x0_ref: np.ndarray        # task reference
     x0: np.ndarray            # task value of the controller's q0 (before integration)
     T_b1_b2: np.ndarray       # closure actual: FK of the virtual robot (measured q1, q2)
-    closure_error_m: float
-    closure_error_rad: float
+    e_p: np.ndarray           # closure position error [m], base 1
+    e_o: np.ndarray           # closure orientation (quaternion) error [rad], base 1
     sigma_min: float
     damping: float
     saturated: int
+
+    @property
+    def closure_error_m(self) -> float:
+        return float(np.sqrt(self.e_p @ self.e_p))
+
+    @property
+    def closure_error_rad(self) -> float:
+        """Angle of the closure orientation error (e_o = 2 sin(angle/2) axis)."""
+        return 2.0 * float(np.arcsin(min(np.sqrt(self.e_o @ self.e_o) / 2.0, 1.0)))
 
 
 class VmController:
@@ -77,7 +86,9 @@ class VmController:
         self.q_rest = q_rest
         self._rest_mask = np.ones(vr.p)
         self._rest_mask[vr.s0] = 0.0          # no posture pull on the virtual joints
-        self._J_task = np.zeros((vr.mechanism.task_dim, vr.p))
+        self._n_task = vr.mechanism.task_dim
+        self._J_e = np.zeros((self._n_task + 6, vr.p))      # [J0*; J_r], J0* = [0 J0 0]
+        self._v_e = np.zeros(self._n_task + 6)
         self.q0: np.ndarray | None = None
         self.x0_start: np.ndarray | None = None
 
@@ -87,8 +98,7 @@ class VmController:
         q1 = self.vr.arm1.check_q(q1, 'q1')
         q2 = self.vr.arm2.check_q(q2, 'q2')
         self.q0 = self.measured_q0(q1, q2, T_b1_b2, q0_guess)
-        T0s = self.vr.mechanism.fk(self.q0)
-        self.x0_start = self.vr.mechanism.task_value(self.q0, T0s)
+        self.x0_start = self.vr.mechanism.task_at(self.q0)[0].copy()
         if self.q_rest is None:
             self.q_rest = self.vr.join(q1, self.q0, q2)
         return self.q0.copy()
@@ -109,28 +119,27 @@ class VmController:
         """
         if self.q0 is None:
             raise RuntimeError('VmController.step before start(): q0 is unknown')
-        vr, g = self.vr, self.gains
+        vr, g, n = self.vr, self.gains, self._n_task
+        J_e, v_e = self._J_e, self._v_e
         q_r = np.concatenate([q1, self.q0, q2])
-        kin = vr.kinematics(q_r)
+        T, J_e[n:] = vr.kinematics(q_r)
 
-        x0 = vr.mechanism.task_value(self.q0, kin.T0s)
+        x0, J_e[:n, vr.s0] = vr.mechanism.task_at(self.q0)
         x0_ref, v0_ref = self.trajectory.sample(t, self.x0_start)
-        self._J_task[:, vr.s0] = vr.mechanism.task_jacobian(kin.J0s)
-        v_task = v0_ref + g.task_kp * (x0_ref - x0)
+        v_e[:n] = v0_ref + g.task_kp * (x0_ref - x0)
 
-        T = kin.T_b1_b2
         e_p = T_ref[:3, 3] - T[:3, 3]
         e_o = orientation_error(T_ref[:3, :3], T[:3, :3])
-        v_closure = V_ref + np.concatenate([g.closure_kp * e_p, g.closure_ko * e_o])
+        v_e[n:n + 3] = V_ref[:3] + g.closure_kp * e_p
+        v_e[n + 3:] = V_ref[3:] + g.closure_ko * e_o
 
         xi = (self.nullspace.rest_gain * self._rest_mask * (self.q_rest - q_r)
               + self.limits.avoidance(q_r, self.nullspace.limit_gain))
         lo, hi = self.limits.velocity_bounds(q_r)
-        res = self.ik.solve(self._J_task, v_task, kin.J_r, v_closure, xi, lo, hi)
+        res = self.ik.solve(J_e, v_e, xi, lo, hi)
 
         dq0 = res.dq[vr.s0]
         self.q0 = self.q0 + dq0 * dt
-        return ControlStep(dq1=res.dq[vr.s1], dq2=res.dq[vr.s2], dq0=dq0, q0=self.q0, x0_ref=x0_ref, x0=x0,
-                           T_b1_b2=T, closure_error_m=float(np.linalg.norm(e_p)),
-                           closure_error_rad=2.0 * float(np.arcsin(min(np.linalg.norm(e_o) / 2.0, 1.0))),
+        return ControlStep(dq1=res.dq[vr.s1], dq2=res.dq[vr.s2], dq0=dq0, q0=self.q0, x0_ref=x0_ref,
+                           x0=x0.copy(), T_b1_b2=T, e_p=e_p, e_o=e_o,
                            sigma_min=res.sigma_min, damping=res.damping, saturated=res.saturated)

@@ -39,10 +39,15 @@ def orientation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
     round, scaled so that it equals the rotation vector for small errors (Siciliano et al. 3.7.3).
     """
     R_err = R_ref @ R.T
+    trace = R_err[0, 0] + R_err[1, 1] + R_err[2, 2]
+    if trace > -0.9:
+        # w = sqrt(1 + trace) / 2 >= 0.16 and R - R^T = 4 w S(vec): no quaternion object needed
+        w = 0.5 * np.sqrt(1.0 + trace)
+        return np.array([R_err[2, 1] - R_err[1, 2], R_err[0, 2] - R_err[2, 0],
+                         R_err[1, 0] - R_err[0, 1]]) / (2.0 * w)
     q = pin.Quaternion(R_err)
-    w = q.w
     vec = np.array([q.x, q.y, q.z])
-    return 2.0 * vec if w >= 0.0 else -2.0 * vec
+    return 2.0 * vec if q.w >= 0.0 else -2.0 * vec
 
 
 def pose_error(T_ref: np.ndarray, T: np.ndarray) -> tuple[float, float]:

@@ -81,70 +81,68 @@ def damped_pinv(J: np.ndarray, w_inv: np.ndarray, settings: DampingSettings) -> 
 
 
 class ExtendedJacobianIk:
-    """Solves one IK step for the stacked task ``[J_task; J_closure]`` with bounds on dq."""
+    """Solves one IK step for ``J_e = [J0*; J_r]`` (task rows first, then closure rows) with bounds on dq."""
 
-    def __init__(self, p: int, weights: np.ndarray | None = None, priority: str = 'extended',
+    def __init__(self, p: int, n_task: int, weights: np.ndarray | None = None, priority: str = 'extended',
                  damping: DampingSettings = DampingSettings(), max_saturations: int | None = None) -> None:
         if priority not in PRIORITIES:
             raise ValueError(f'priority must be one of {PRIORITIES}, got {priority!r}')
         weights = np.ones(p) if weights is None else np.asarray(weights, dtype=float)
-        if weights.shape != (p,) or not np.all(weights > 0) or not np.all(np.isfinite(weights)):
+        if weights.shape != (p,) or not np.all(np.isfinite(weights)) or not np.all(weights > 0):
             raise ValueError(f'weights must be {p} positive finite values (the diagonal of W), got {weights}')
         self.p = p
+        self.n_task = n_task
         self.w_inv = 1.0 / weights
         self.priority = priority
         self.damping = damping
         self.max_saturations = p if max_saturations is None else max_saturations
 
-    def solve(self, J_task: np.ndarray, v_task: np.ndarray, J_closure: np.ndarray, v_closure: np.ndarray,
-              xi: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> IkResult:
-        """dq within [lo, hi] (lo <= 0 <= hi) for task velocities v_task, v_closure and free vector xi."""
-        w_inv = self.w_inv
-        fixed = np.zeros(self.p, dtype=bool)
+    def solve(self, J_e: np.ndarray, v_e: np.ndarray, xi: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> IkResult:
+        """dq within [lo, hi] (lo <= 0 <= hi) for the extended task velocity v_e and free vector xi."""
+        dq, sigma_min, lam2 = self._solve_once(J_e, v_e, xi, self.w_inv)
+        if np.all(dq <= hi) and np.all(dq >= lo):     # the common case: no limit in the way
+            return IkResult(dq=dq, sigma_min=sigma_min, damping=float(np.sqrt(lam2)), saturated=0, scale=1.0)
+        w_inv = self.w_inv.copy()
         xi = xi.copy()
-        dq, sigma_min, lam2 = self._solve_once(J_task, v_task, J_closure, v_closure, xi, w_inv)
+        fixed = np.zeros(self.p, dtype=bool)
         saturated = 0
         while saturated < self.max_saturations:
             excess = np.maximum(dq - hi, lo - dq)
             excess[fixed] = 0.0
             worst = int(np.argmax(excess))
-            if excess[worst] <= 1e-12:
+            if excess[worst] <= 0.0:
                 break
             # freeze the worst joint at its bound; the free joints redo the task around it
             fixed[worst] = True
             xi[worst] = hi[worst] if dq[worst] > hi[worst] else lo[worst]
-            if saturated == 0:
-                w_inv = w_inv.copy()
             w_inv[worst] = 0.0
             saturated += 1
             if fixed.all():
                 dq = xi.copy()
                 break
-            dq, _, _ = self._solve_once(J_task, v_task, J_closure, v_closure, xi, w_inv)
+            dq, _, _ = self._solve_once(J_e, v_e, xi, w_inv)
         scale = 1.0
-        over_hi = dq > hi
-        over_lo = dq < lo
+        over_hi, over_lo = dq > hi, dq < lo
         if over_hi.any() or over_lo.any():
-            with np.errstate(divide='ignore', invalid='ignore'):
-                ratios = np.concatenate([hi[over_hi] / dq[over_hi], lo[over_lo] / dq[over_lo]])
+            ratios = np.concatenate([hi[over_hi] / dq[over_hi], lo[over_lo] / dq[over_lo]])
             scale = float(np.clip(ratios.min(), 0.0, 1.0))
             dq = np.clip(dq * scale, lo, hi)
         return IkResult(dq=dq, sigma_min=sigma_min, damping=float(np.sqrt(lam2)), saturated=saturated, scale=scale)
 
-    def _solve_once(self, J_task: np.ndarray, v_task: np.ndarray, J_closure: np.ndarray, v_closure: np.ndarray,
-                    xi: np.ndarray, w_inv: np.ndarray) -> tuple[np.ndarray, float, float]:
+    def _solve_once(self, J_e: np.ndarray, v_e: np.ndarray, xi: np.ndarray,
+                    w_inv: np.ndarray) -> tuple[np.ndarray, float, float]:
         if self.priority == 'extended':
-            J_e = np.vstack([J_task, J_closure])
-            v_e = np.concatenate([v_task, v_closure])
             y, sigma_min, lam2 = damped_solve(J_e, w_inv, v_e - J_e @ xi, self.damping)
             return xi + y, sigma_min, lam2
-        return self._solve_strict(J_task, v_task, J_closure, v_closure, xi, w_inv)
+        return self._solve_strict(J_e, v_e, xi, w_inv)
 
-    def _solve_strict(self, J_task, v_task, J_closure, v_closure, xi, w_inv):
-        """Closure first; the task with what the closure leaves: dq = dq1 + (J2 N1)# (v2 - J2 dq1) + N12 xi."""
+    def _solve_strict(self, J_e: np.ndarray, v_e: np.ndarray, xi: np.ndarray,
+                      w_inv: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """Closure first; the task with what the closure leaves: dq = dq1 + (J2 N1)# (v2 - J2 dq1), xi in both null spaces."""
+        J_task, J_closure = J_e[:self.n_task], J_e[self.n_task:]
+        v_task, v_closure = v_e[:self.n_task], v_e[self.n_task:]
         J1_pinv, sigma_min, lam2 = damped_pinv(J_closure, w_inv, self.damping)
         N1 = np.eye(self.p) - J1_pinv @ J_closure
         dq1 = J1_pinv @ (v_closure - J_closure @ xi) + xi
-        J2N1 = J_task @ N1
-        y, _, _ = damped_solve(J2N1, w_inv, v_task - J_task @ dq1, self.damping)
+        y, _, _ = damped_solve(J_task @ N1, w_inv, v_task - J_task @ dq1, self.damping)
         return dq1 + y, sigma_min, lam2

@@ -23,14 +23,18 @@ class JointLimits:
     dq_max: np.ndarray
     margin: np.ndarray      # [rad or m] width of the slow-down zone before each position limit
 
+    def __post_init__(self) -> None:
+        if not (np.all(self.margin > 0.0) and np.all(np.isfinite(self.margin))):
+            raise ValueError(f'limit margins must be finite and > 0, got {self.margin}')
+        # unbounded (virtual) joints still stop at a finite position limit: give the taper a finite slope
+        object.__setattr__(self, '_slope', np.where(np.isfinite(self.dq_max), self.dq_max, 1e6) / self.margin)
+
     def velocity_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) with lo <= 0 <= hi: velocity limits, tapered to 0 at the position limits."""
-        with np.errstate(invalid='ignore'):
-            up = np.clip((self.upper - q) / self.margin, 0.0, 1.0)
-            down = np.clip((q - self.lower) / self.margin, 0.0, 1.0)
-        up[np.isnan(up)] = 1.0      # infinite limits
-        down[np.isnan(down)] = 1.0
-        return -self.dq_max * down, self.dq_max * up
+        # dq_max * clip(distance / margin, 0, 1); infinite limits give infinite distance, hence dq_max
+        hi = np.minimum(self.dq_max, self._slope * (self.upper - q))
+        lo = np.maximum(-self.dq_max, self._slope * (self.lower - q))
+        return np.minimum(lo, 0.0), np.maximum(hi, 0.0)
 
     def avoidance(self, q: np.ndarray, gain: float) -> np.ndarray:
         """Null-space velocity [1/s * rad] pushing joints out of their margins, 0 elsewhere."""

@@ -12,6 +12,7 @@ Jacobian:
 
 from __future__ import annotations
 
+import pathlib
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -23,6 +24,16 @@ from vm_control.errors import ConfigError, ConfigurationError
 JOINT_TYPES = ('prismatic', 'revolute', 'helical')
 TASK_KINDS = ('joints', 'position')
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def _rigid_transform(T, what: str) -> np.ndarray:
+    """A float (4, 4) copy of ``T``. Raises: ConfigError unless it is a finite rigid transform."""
+    T_arr = np.array(T, dtype=float)
+    if (T_arr.shape != (4, 4) or not np.all(np.isfinite(T_arr)) or not np.allclose(T_arr[3], [0, 0, 0, 1])
+            or not np.allclose(T_arr[:3, :3] @ T_arr[:3, :3].T, np.eye(3), atol=1e-9)
+            or np.linalg.det(T_arr[:3, :3]) < 0.0):
+        raise ConfigError(f'{what}: expected a finite 4x4 rigid transform (rotation, translation), got {T!r}')
+    return T_arr
 
 
 @dataclass(frozen=True)
@@ -49,8 +60,10 @@ class MechanismJoint:
         if axis.shape != (3,) or not np.isfinite(norm) or norm < 1e-12:
             raise ConfigError(f'mechanism joint {self.name!r}: axis must be a non-zero 3-vector, got {self.axis!r}')
         object.__setattr__(self, 'axis', axis / norm)
-        if self.type == 'helical' and self.pitch == 0.0:
-            raise ConfigError(f'mechanism joint {self.name!r}: a helical joint needs a non-zero pitch [m/rad]')
+        object.__setattr__(self, 'offset', _rigid_transform(self.offset, f'mechanism joint {self.name!r}: offset'))
+        if self.type == 'helical' and not (np.isfinite(self.pitch) and self.pitch != 0.0):
+            raise ConfigError(f'mechanism joint {self.name!r}: a helical joint needs a finite non-zero pitch [m/rad], '
+                              f'got {self.pitch}')
         if not self.lower < self.upper:
             raise ConfigError(f'mechanism joint {self.name!r}: lower limit {self.lower} must be below upper {self.upper}')
 
@@ -85,6 +98,7 @@ class VirtualMechanism:
         self.q_lower = np.array(model.lowerPositionLimit, dtype=float)
         self.q_upper = np.array(model.upperPositionLimit, dtype=float)
         self.task_dim = self.n0 if task == 'joints' else 3
+        self._identity = np.eye(self.n0)
 
     @classmethod
     def from_joints(cls, joints: Sequence[MechanismJoint], task: str = 'joints',
@@ -102,13 +116,15 @@ class VirtualMechanism:
             parent = model.addJoint(parent, joint.pinocchio_joint(), pin.SE3(joint.offset), joint.name,
                                     np.array([np.inf]), np.array([np.inf]),
                                     np.array([joint.lower]), np.array([joint.upper]))
-        tip = pin.SE3(np.eye(4) if tip_offset is None else np.asarray(tip_offset, dtype=float))
+        tip = pin.SE3(np.eye(4) if tip_offset is None else _rigid_transform(tip_offset, 'virtual mechanism: tip_offset'))
         model.addFrame(pin.Frame('tip', parent, tip, pin.FrameType.OP_FRAME))
         return cls(model, 'tip', task)
 
     @classmethod
     def from_urdf(cls, path: str, tip_frame: str = 'tip', task: str = 'joints') -> 'VirtualMechanism':
         """A mechanism described in a URDF (its root link is the mechanism base)."""
+        if not pathlib.Path(path).is_file():
+            raise ConfigError(f'virtual mechanism URDF {path}: no such file')
         try:
             model = pin.buildModelFromUrdf(str(path))
         except (ValueError, RuntimeError, OSError) as exc:
@@ -135,8 +151,16 @@ class VirtualMechanism:
         """Both from one kinematics pass; no validation (hot path)."""
         pin.computeJointJacobians(self.model, self.data, q0)
         oMtip = pin.updateFramePlacement(self.model, self.data, self.tip_frame_id)
-        J = pin.getFrameJacobian(self.model, self.data, self.tip_frame_id, _LWA)
+        # reshape: for one joint pinocchio returns the 6 x 1 Jacobian as a flat (6,) array
+        J = pin.getFrameJacobian(self.model, self.data, self.tip_frame_id, _LWA).reshape(6, self.n0)
         return oMtip.homogeneous, J
+
+    def task_at(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x0, J0) of the task at q0; for the 'joints' task no kinematics are needed (hot path)."""
+        if self.task == 'joints':
+            return q0, self._identity
+        T0s, J6 = self.fk_jacobian(q0)
+        return T0s[:3, 3].copy(), J6[:3]
 
     def task_jacobian(self, J6: np.ndarray) -> np.ndarray:
         """J0 of the task rows, from the 6 x n0 tip Jacobian."""

@@ -102,7 +102,8 @@ class Scenario:
 
     def make_controller(self) -> VmController:
         s = self.controller
-        ik = ExtendedJacobianIk(self.virtual_robot.p, s.weights, s.priority, s.damping)
+        ik = ExtendedJacobianIk(self.virtual_robot.p, self.virtual_robot.mechanism.task_dim, s.weights, s.priority,
+                                s.damping)
         return VmController(self.virtual_robot, self.trajectory, ik, self.joint_limits(), s.gains, s.nullspace)
 
     def initial_configuration(self) -> tuple[np.ndarray, np.ndarray]:

@@ -12,6 +12,7 @@ continuous from t = 0 (no step in the feed-forward when the controller starts).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -68,15 +69,13 @@ class WoolWinding:
         """Task reference (x, y, z) [m] and its velocity [m/s] at t [s] after the start."""
         Phi, s = ramped_phase(t, self.ramp_s)
         sign = -1.0 if self.clockwise else 1.0
-        w = sign * 2.0 * np.pi / self.period_s
+        w = sign * 2.0 * math.pi / self.period_s
         phi, dphi = w * Phi, w * s
-        wz = 2.0 * np.pi / self.z_period_s
-        x = x_start + np.array([self.radius * (np.cos(phi) - 1.0),
-                                self.radius * np.sin(phi),
-                                self.z_amplitude * (1.0 - np.cos(wz * Phi)) / 2.0])
-        v = np.array([-self.radius * np.sin(phi) * dphi,
-                      self.radius * np.cos(phi) * dphi,
-                      self.z_amplitude * wz * np.sin(wz * Phi) * s / 2.0])
+        wz = 2.0 * math.pi / self.z_period_s
+        r, a = self.radius, self.z_amplitude
+        c, sn = math.cos(phi), math.sin(phi)
+        x = x_start + np.array([r * (c - 1.0), r * sn, a * (1.0 - math.cos(wz * Phi)) / 2.0])
+        v = np.array([-r * sn * dphi, r * c * dphi, a * wz * math.sin(wz * Phi) * s / 2.0])
         return x, v
 
 

@@ -13,9 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vm_control.errors import ConfigurationError
+import pinocchio as pin
+
+from vm_control.errors import ConfigError, ConfigurationError
 from vm_control.mechanism import VirtualMechanism
 from vm_control.robots import ArmModel
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 def rot_x(angle: float) -> np.ndarray:
@@ -64,6 +68,39 @@ class VirtualRobot:
         self.dq_max = np.concatenate([arm1.dq_max, np.full(self.n0, np.inf), arm2.dq_max])
         self._R01 = self.T01[:3, :3]
         self._p02 = self.T02[:3, 3]
+        self.chain_model = self._build_chain_model()
+        self._chain_data = self.chain_model.createData()
+        self._base2_frame = self.chain_model.getFrameId('base2')
+        # chain-model joint order is q1, q0, q2 reversed
+        self._to_chain = np.r_[np.arange(self.n1 + self.n0), np.arange(self.p - 1, self.n1 + self.n0 - 1, -1)]
+        self._from_chain = np.argsort(self._to_chain)
+
+    def _build_chain_model(self) -> pin.Model:
+        """Arm 1, the mechanism and arm 2 reversed, as one Pinocchio model from base 1 to base 2."""
+        chain = pin.Model()
+        chain.name = 'virtual_robot'
+        parent, placement = 0, pin.SE3.Identity()
+        # arm 1 and the mechanism, forwards
+        for prefix, part, tip_frame_id, before in (
+                ('arm1', self.arm1.model, self.arm1.model.getFrameId(self.arm1.flange_frame), pin.SE3.Identity()),
+                ('mech', self.mechanism.model, self.mechanism.tip_frame_id, pin.SE3(self.T01))):
+            placement = placement * before
+            for i in range(1, part.njoints):
+                parent = chain.addJoint(parent, part.joints[i], placement * part.jointPlacements[i],
+                                        f'{prefix}_{part.names[i]}')
+                placement = pin.SE3.Identity()
+            placement = part.frames[tip_frame_id].placement
+        # arm 2 backwards: T2^-1 = F^-1 J7(-q7) M7^-1 ... J1(-q1) M1^-1
+        arm2 = self.arm2.model
+        flange = arm2.frames[arm2.getFrameId(self.arm2.flange_frame)]
+        if flange.parentJoint != arm2.njoints - 1:
+            raise ConfigError(f'{self.arm2.name}: the flange must hang on the last joint to reverse the arm')
+        placement = placement * pin.SE3(self.T02) * flange.placement.inverse()
+        for i in range(arm2.njoints - 1, 0, -1):
+            parent = chain.addJoint(parent, _reversed_joint(arm2, i), placement, f'arm2_{arm2.names[i]}')
+            placement = arm2.jointPlacements[i].inverse()
+        chain.addFrame(pin.Frame('base2', parent, placement, pin.FrameType.OP_FRAME))
+        return chain
 
     def check_q(self, q_r: np.ndarray, name: str = 'q_r') -> np.ndarray:
         q_r = np.asarray(q_r, dtype=float).reshape(-1)
@@ -82,18 +119,26 @@ class VirtualRobot:
 
     def fk(self, q_r: np.ndarray) -> np.ndarray:
         """(4, 4) pose of base 2 in base 1."""
-        return self.kinematics(self.check_q(q_r)).T_b1_b2
+        return self.kinematics(self.check_q(q_r))[0]
 
     def jacobian(self, q_r: np.ndarray) -> np.ndarray:
         """(6, p): linear velocity of the base-2 origin and angular velocity, base-1 frame (eq. 22)."""
-        return self.kinematics(self.check_q(q_r)).J_r
+        return self.kinematics(self.check_q(q_r))[1]
+
+    def kinematics(self, q_r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T(q_r), J_r) from the chain model in one pass; no validation (hot path)."""
+        model, data = self.chain_model, self._chain_data
+        pin.computeJointJacobians(model, data, q_r[self._to_chain])
+        T = pin.updateFramePlacement(model, data, self._base2_frame).homogeneous
+        J = pin.getFrameJacobian(model, data, self._base2_frame, _LWA)
+        return T, J[:, self._from_chain]
 
     def object_pose(self, T0s: np.ndarray) -> np.ndarray:
         """T0 = T01 T0* T02 (4x4), arm-2 flange in the arm-1 flange frame."""
         return self.T01 @ T0s @ self.T02
 
-    def kinematics(self, q_r: np.ndarray) -> ChainKinematics:
-        """One pass over the three parts; no validation (hot path)."""
+    def parts_kinematics(self, q_r: np.ndarray) -> ChainKinematics:
+        """FK and J_r from the three parts' own kinematics (paper eqs. 4 and 22); no validation."""
         T1, J1 = self.arm1.fk_jacobian(q_r[self.s1])
         T0s, J0s = self.mechanism.fk_jacobian(q_r[self.s0])
         T2, J2 = self.arm2.fk_jacobian(q_r[self.s2])
@@ -137,3 +182,17 @@ class VirtualRobot:
         T2 = self.arm2.fk(q2)
         T0 = np.linalg.solve(T1, T_b1_b2 @ T2)
         return np.linalg.solve(self.T01, T0) @ np.linalg.inv(self.T02)
+
+
+def _reversed_joint(model: pin.Model, joint_id: int) -> pin.JointModel:
+    """The joint that undoes joint ``joint_id`` for the same q: same kind, negated axis."""
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    S = np.asarray(data.joints[joint_id].S).reshape(-1)   # motion subspace in the joint frame: linear, angular
+    linear, angular = S[:3], S[3:]
+    if np.linalg.norm(angular) < 1e-12:
+        return pin.JointModelPrismaticUnaligned(-linear / np.linalg.norm(linear))
+    if np.linalg.norm(linear) < 1e-12:
+        return pin.JointModelRevoluteUnaligned(-angular / np.linalg.norm(angular))
+    raise ConfigError(f'{model.name}: joint {model.names[joint_id]} is neither revolute nor prismatic; '
+                      'it cannot be reversed in the chain model')

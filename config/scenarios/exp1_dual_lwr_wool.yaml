@@ -1,0 +1,42 @@
+# The paper's experiment 1 (section 5.1): two KUKA LWR 4 arms, FRI joint-stiffness mode, W = I,
+# winding wool on a spool. Virtual mechanism: 3 prismatic joints x, y, z (x0 = q0, J0 = I).
+# (The push on arm 1 and the compliance policy belong to the KRC mock and the FRI bridge.)
+# Units: m, rad, s. World frame: floor, z up.
+name: exp1_dual_lwr_wool
+description: two LWR 4, wool winding, W = I
+arms:
+  arm1:
+    robot: lwr4
+    namespace: left_arm
+    base: {xyz: [0.0, 0.0, 0.6]}
+    q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]
+  arm2:
+    robot: lwr4
+    namespace: right_arm
+    base: {xyz: [1.5, 0.0, 0.6], rpy: [0.0, 0.0, 3.14159265358979]}   # facing arm 1
+    q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]  # a guess; closed by IK
+grasp:
+  T01: {xyz: [0, 0, 0], rpy: [0, 0, 0]}
+  T02: {xyz: [0, 0, 0], rpy: [3.14159265358979, 0, 0]}
+mechanism:
+  task: joints
+  joints:
+    - {name: x, type: prismatic, axis: x}
+    - {name: y, type: prismatic, axis: y}
+    - {name: z, type: prismatic, axis: z}
+  q_init: [0.0, 0.0, 0.3]
+trajectory:
+  type: wool_winding
+  radius: 0.05
+  period_s: 4.0
+  z_amplitude: 0.10
+  z_period_s: 20.0
+  ramp_s: 1.0
+controller:
+  rate_hz: 500
+  priority: extended
+  gains: {task_kp: 20.0, closure_kp: 20.0, closure_ko: 20.0}   # [1/s]
+  weights: {arm1: 1.0, mechanism: 1.0, arm2: 1.0}             # W = I, as in the paper
+  damping: {sigma_threshold: 0.04, damping_max: 0.04}
+  nullspace: {rest_gain: 1.0, limit_gain: 5.0}
+  limit_margin: 0.1
