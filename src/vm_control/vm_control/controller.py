@@ -84,8 +84,8 @@ class VmController:
         self.gains = gains
         self.nullspace = nullspace
         self.q_rest = q_rest
-        self._rest_mask = np.ones(vr.p)
-        self._rest_mask[vr.s0] = 0.0          # no posture pull on the virtual joints
+        self._rest_gain = np.full(vr.p, nullspace.rest_gain)
+        self._rest_gain[vr.s0] = 0.0          # no posture pull on the virtual joints
         self._n_task = vr.mechanism.task_dim
         self._J_e = np.zeros((self._n_task + 6, vr.p))      # [J0*; J_r], J0* = [0 J0 0]
         self._v_e = np.zeros(self._n_task + 6)
@@ -133,8 +133,7 @@ class VmController:
         v_e[n:n + 3] = V_ref[:3] + g.closure_kp * e_p
         v_e[n + 3:] = V_ref[3:] + g.closure_ko * e_o
 
-        xi = (self.nullspace.rest_gain * self._rest_mask * (self.q_rest - q_r)
-              + self.limits.avoidance(q_r, self.nullspace.limit_gain))
+        xi = self._rest_gain * (self.q_rest - q_r) + self.limits.avoidance(q_r, self.nullspace.limit_gain)
         lo, hi = self.limits.velocity_bounds(q_r)
         res = self.ik.solve(J_e, v_e, xi, lo, hi)
 

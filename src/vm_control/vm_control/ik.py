@@ -100,7 +100,7 @@ class ExtendedJacobianIk:
     def solve(self, J_e: np.ndarray, v_e: np.ndarray, xi: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> IkResult:
         """dq within [lo, hi] (lo <= 0 <= hi) for the extended task velocity v_e and free vector xi."""
         dq, sigma_min, lam2 = self._solve_once(J_e, v_e, xi, self.w_inv)
-        if np.all(dq <= hi) and np.all(dq >= lo):     # the common case: no limit in the way
+        if (dq <= hi).all() and (dq >= lo).all():     # the common case: no limit in the way
             return IkResult(dq=dq, sigma_min=sigma_min, damping=float(np.sqrt(lam2)), saturated=0, scale=1.0)
         w_inv = self.w_inv.copy()
         xi = xi.copy()

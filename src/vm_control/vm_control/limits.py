@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+_clip = np._core.umath.clip     # the ufunc: a third of np.clip's per-call cost on 17 values
+
 
 @dataclass(frozen=True)
 class JointLimits:
@@ -28,21 +30,23 @@ class JointLimits:
             raise ValueError(f'limit margins must be finite and > 0, got {self.margin}')
         # unbounded (virtual) joints still stop at a finite position limit: give the taper a finite slope
         object.__setattr__(self, '_slope', np.where(np.isfinite(self.dq_max), self.dq_max, 1e6) / self.margin)
+        object.__setattr__(self, '_neg_dq_max', -self.dq_max)
+        # where the avoidance starts; a range narrower than two margins pushes to its middle
+        soft_lower, soft_upper = self.lower + self.margin, self.upper - self.margin
+        middle = np.where(soft_lower > soft_upper, 0.5 * (self.lower + self.upper), np.nan)
+        object.__setattr__(self, '_soft_lower', np.where(np.isnan(middle), soft_lower, middle))
+        object.__setattr__(self, '_soft_upper', np.where(np.isnan(middle), soft_upper, middle))
 
     def velocity_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) with lo <= 0 <= hi: velocity limits, tapered to 0 at the position limits."""
         # dq_max * clip(distance / margin, 0, 1); infinite limits give infinite distance, hence dq_max
-        hi = np.minimum(self.dq_max, self._slope * (self.upper - q))
-        lo = np.maximum(-self.dq_max, self._slope * (self.lower - q))
-        return np.minimum(lo, 0.0), np.maximum(hi, 0.0)
+        return (_clip(self._slope * (self.lower - q), self._neg_dq_max, 0.0),
+                _clip(self._slope * (self.upper - q), 0.0, self.dq_max))
 
     def avoidance(self, q: np.ndarray, gain: float) -> np.ndarray:
         """Null-space velocity [1/s * rad] pushing joints out of their margins, 0 elsewhere."""
-        into_upper = np.maximum(q - (self.upper - self.margin), 0.0)
-        into_lower = np.maximum((self.lower + self.margin) - q, 0.0)
-        push = gain * (into_lower - into_upper)
-        push[~np.isfinite(push)] = 0.0
-        return push
+        # clip(q, soft limits) - q = depth into the lower margin minus depth into the upper one
+        return gain * (_clip(q, self._soft_lower, self._soft_upper) - q)
 
     def violations(self, q: np.ndarray, dq: np.ndarray, tol: float = 1e-9) -> int:
         """How many joints are beyond a position limit or a velocity limit."""

@@ -76,30 +76,49 @@ class VirtualRobot:
         self._from_chain = np.argsort(self._to_chain)
 
     def _build_chain_model(self) -> pin.Model:
-        """Arm 1, the mechanism and arm 2 reversed, as one Pinocchio model from base 1 to base 2."""
+        """Arm 1, the mechanism and arm 2 reversed, as one Pinocchio model from base 1 to base 2.
+
+        Frames: ``arm1_flange``, ``mechanism_base`` (T01 after it), ``object`` (the mechanism tip,
+        T0*), ``arm2_flange`` and ``base2``; joints keep their parts' limits.
+        """
         chain = pin.Model()
         chain.name = 'virtual_robot'
         parent, placement = 0, pin.SE3.Identity()
+
+        def add_joint(joint: pin.JointModel, name: str, part: pin.Model, i: int) -> int:
+            iv = part.joints[i].idx_v
+            return chain.addJoint(parent, joint, placement, name, part.effortLimit[iv:iv + 1],
+                                  part.velocityLimit[iv:iv + 1], part.lowerPositionLimit[iv:iv + 1],
+                                  part.upperPositionLimit[iv:iv + 1])
+
+        def add_frame(name: str) -> None:
+            chain.addFrame(pin.Frame(name, parent, placement, pin.FrameType.OP_FRAME))
+
         # arm 1 and the mechanism, forwards
-        for prefix, part, tip_frame_id, before in (
-                ('arm1', self.arm1.model, self.arm1.model.getFrameId(self.arm1.flange_frame), pin.SE3.Identity()),
-                ('mech', self.mechanism.model, self.mechanism.tip_frame_id, pin.SE3(self.T01))):
-            placement = placement * before
+        for prefix, part, tip_name, tip_id in (
+                ('arm1', self.arm1.model, 'arm1_flange', self.arm1.model.getFrameId(self.arm1.flange_frame)),
+                ('mechanism', self.mechanism.model, 'object', self.mechanism.tip_frame_id)):
+            if prefix == 'mechanism':
+                placement = placement * pin.SE3(self.T01)
+                add_frame('mechanism_base')
+            _check_tip_on_last_joint(part, tip_id)
             for i in range(1, part.njoints):
-                parent = chain.addJoint(parent, part.joints[i], placement * part.jointPlacements[i],
-                                        f'{prefix}_{part.names[i]}')
+                placement = placement * part.jointPlacements[i]
+                parent = add_joint(part.joints[i], f'{prefix}_{part.names[i]}', part, i)
                 placement = pin.SE3.Identity()
-            placement = part.frames[tip_frame_id].placement
+            placement = part.frames[tip_id].placement
+            add_frame(tip_name)
         # arm 2 backwards: T2^-1 = F^-1 J7(-q7) M7^-1 ... J1(-q1) M1^-1
         arm2 = self.arm2.model
-        flange = arm2.frames[arm2.getFrameId(self.arm2.flange_frame)]
-        if flange.parentJoint != arm2.njoints - 1:
-            raise ConfigError(f'{self.arm2.name}: the flange must hang on the last joint to reverse the arm')
-        placement = placement * pin.SE3(self.T02) * flange.placement.inverse()
+        flange_id = arm2.getFrameId(self.arm2.flange_frame)
+        _check_tip_on_last_joint(arm2, flange_id)
+        placement = placement * pin.SE3(self.T02)
+        add_frame('arm2_flange')
+        placement = placement * arm2.frames[flange_id].placement.inverse()
         for i in range(arm2.njoints - 1, 0, -1):
-            parent = chain.addJoint(parent, _reversed_joint(arm2, i), placement, f'arm2_{arm2.names[i]}')
+            parent = add_joint(_reversed_joint(arm2, i), f'arm2_{arm2.names[i]}', arm2, i)
             placement = arm2.jointPlacements[i].inverse()
-        chain.addFrame(pin.Frame('base2', parent, placement, pin.FrameType.OP_FRAME))
+        add_frame('base2')
         return chain
 
     def check_q(self, q_r: np.ndarray, name: str = 'q_r') -> np.ndarray:
@@ -196,3 +215,9 @@ def _reversed_joint(model: pin.Model, joint_id: int) -> pin.JointModel:
         return pin.JointModelRevoluteUnaligned(-angular / np.linalg.norm(angular))
     raise ConfigError(f'{model.name}: joint {model.names[joint_id]} is neither revolute nor prismatic; '
                       'it cannot be reversed in the chain model')
+
+
+def _check_tip_on_last_joint(model: pin.Model, frame_id: int) -> None:
+    if model.frames[frame_id].parentJoint != model.njoints - 1:
+        raise ConfigError(f'{model.name}: frame {model.frames[frame_id].name!r} must hang on the last joint '
+                          'to chain the parts')

@@ -1,0 +1,129 @@
+"""Cost of one full control step on the 17-joint problem (LWR 4 + 3-joint mechanism + PA10-7C).
+
+Prints median and p99 [us] of, all measured in this run on the same configurations:
+
+* vm        -- VmController.step: FK and J_r of the chain, task and closure errors, joint-limit
+               bounds, the damped weighted extended-Jacobian solve, null space, q0 integration;
+* numpy     -- the bare linear algebra of the same step written the textbook way with numpy.linalg
+               (SVD-based damped weighted pseudo-inverse, explicit null-space projector), given J_e;
+* pink      -- pink's solve_ik on the same two-arm problem (closure as a frame task on base 2,
+               mechanism task as a relative frame task, posture task), if pin-pink is installed.
+
+Usage: .venv/bin/python bench/control_step.py [--steps N]
+Targets (issue 2): vm <= 25 us median, <= 60 us p99 on the 2-core CI machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import time
+
+import numpy as np
+
+from vm_control.scenario import load_scenario
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+SCENARIO = REPO / 'config' / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
+
+
+def timed(fn, steps: int) -> np.ndarray:
+    """Per-call times [us] of fn(k) for k in range(steps), after a short warm-up."""
+    for k in range(min(200, steps)):
+        fn(k)
+    out = np.empty(steps)
+    clock = time.perf_counter_ns
+    for k in range(steps):
+        t0 = clock()
+        fn(k)
+        out[k] = (clock() - t0) / 1e3
+    return out
+
+
+def numpy_step(J_e: np.ndarray, v_e: np.ndarray, xi: np.ndarray, w_inv: np.ndarray,
+               sigma_threshold: float, damping_max: float) -> np.ndarray:
+    """The textbook damped weighted pseudo-inverse with numpy.linalg: J# v + (I - J# J) xi."""
+    W_inv_sqrt = np.diag(np.sqrt(w_inv))
+    U, S, Vt = np.linalg.svd(J_e @ W_inv_sqrt, full_matrices=False)
+    s_min = S[-1]
+    lam2 = damping_max ** 2 * (1 - (s_min / sigma_threshold) ** 2) if s_min < sigma_threshold else 0.0
+    J_pinv = W_inv_sqrt @ Vt.T @ np.diag(S / (S ** 2 + lam2)) @ U.T
+    N = np.eye(J_e.shape[1]) - J_pinv @ J_e
+    return J_pinv @ v_e + N @ xi
+
+
+def pink_problem(sc, q_r: np.ndarray):
+    """pink tasks equivalent to the vm step on the chain model, or None without pin-pink."""
+    try:
+        import pink
+        from pink.tasks import FrameTask, PostureTask, RelativeFrameTask
+    except ImportError:
+        return None
+    vr = sc.virtual_robot
+    model = vr.chain_model.copy()
+    model.velocityLimit[vr.s0] = 10.0          # pink's limits want finite virtual-joint speeds
+    q_chain = q_r[vr._to_chain]
+    configuration = pink.Configuration(model, model.createData(), q_chain)
+    closure = FrameTask('base2', position_cost=1.0, orientation_cost=1.0)
+    closure.set_target(configuration.get_transform_frame_to_world('base2'))
+    task = RelativeFrameTask('object', 'mechanism_base', position_cost=1.0, orientation_cost=0.0)
+    task.set_target(configuration.get_transform('object', 'mechanism_base'))
+    posture = PostureTask(cost=1e-3)
+    posture.set_target(q_chain)
+    return pink, configuration, [closure, task, posture]
+
+
+def report(name: str, us: np.ndarray, baseline_median: float | None = None) -> None:
+    ratio = '' if baseline_median is None else f'   x{np.median(us) / baseline_median:5.2f} of vm'
+    print(f'{name:8s} median {np.median(us):8.1f} us   p99 {np.percentile(us, 99):8.1f} us   '
+          f'max {us.max():8.1f} us{ratio}')
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--steps', type=int, default=20000)
+    args = parser.parse_args()
+    sc = load_scenario(SCENARIO)
+    vr = sc.virtual_robot
+    controller = sc.make_controller()
+    q1, q2 = sc.initial_configuration()
+    T_ref, V_ref = sc.closure_reference(0.0)
+    controller.start(q1, q2, T_ref, sc.q0_init)
+    dt = 1.0 / sc.controller.rate_hz
+    rng = np.random.default_rng(0)
+    # realistic inputs: the arms near their start posture, references along the trajectory
+    q1s = q1 + 0.01 * rng.standard_normal((args.steps, vr.n1))
+    q2s = q2 + 0.01 * rng.standard_normal((args.steps, vr.n2))
+    refs = [sc.closure_reference(k * dt) for k in range(min(args.steps, 2000))]
+
+    def vm(k: int) -> None:
+        T, V = refs[k % len(refs)]
+        controller.step(k * dt, q1s[k], q2s[k], T, V, dt)
+
+    print(f'control step, {vr.p} joints (n1={vr.n1}, n0={vr.n0}, n2={vr.n2}), {args.steps} steps')
+    vm_us = timed(vm, args.steps)
+    report('vm', vm_us)
+    base = float(np.median(vm_us))
+
+    J_e, v_e = controller._J_e.copy(), controller._v_e.copy()
+    xi = 0.01 * rng.standard_normal(vr.p)
+    d = sc.controller.damping
+    w_inv = controller.ik.w_inv
+    report('numpy', timed(lambda k: numpy_step(J_e, v_e, xi, w_inv, d.sigma_threshold, d.damping_max),
+                          args.steps), base)
+
+    problem = pink_problem(sc, np.concatenate([q1, controller.q0, q2]))
+    if problem is None:
+        print('pink     not installed (pip install pin-pink daqp) -- skipped')
+        return
+    pink, configuration, tasks = problem
+
+    def pink_step(k: int) -> None:
+        configuration.update(configuration.q)
+        pink.solve_ik(configuration, tasks, dt, solver='daqp', limits=[])
+
+    report('pink', timed(pink_step, max(args.steps // 10, 100)), base)
+
+
+if __name__ == '__main__':
+    main()
