@@ -7,7 +7,6 @@ only: no ROS here.
 
 from __future__ import annotations
 
-import os
 import pathlib
 import xml.etree.ElementTree as ET
 
@@ -16,6 +15,7 @@ from numpy.typing import ArrayLike
 import pinocchio as pin
 
 from vm_control.errors import ConfigError, ConfigurationError
+from vm_control.paths import config_dir
 
 __all__ = [
     'ROBOTS_DIR', 'KNOWN_ARMS', 'KNOWN_BASES', 'ArmModel', 'MobileBaseModel', 'load_arm',
@@ -23,15 +23,7 @@ __all__ = [
 ]
 
 
-def _robots_dir() -> pathlib.Path:
-    """$VM_CONFIG_DIR/robots if set, else the repo's config/robots (this file is src/vm_control/vm_control/)."""
-    override = os.environ.get('VM_CONFIG_DIR')
-    if override:
-        return pathlib.Path(override).expanduser() / 'robots'
-    return pathlib.Path(__file__).resolve().parents[3] / 'config' / 'robots'
-
-
-ROBOTS_DIR = _robots_dir()  # read once at import
+ROBOTS_DIR = config_dir() / 'robots'  # read once at import; see vm_control.paths
 KNOWN_ARMS = {'lwr4': 'lwr4.urdf', 'pa10': 'pa10_7c.urdf', 'pa10_set_b': 'pa10_7c_set_b.urdf'}
 KNOWN_BASES = {'xr4000': 'xr4000.urdf'}
 
