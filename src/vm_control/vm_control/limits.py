@@ -33,9 +33,10 @@ class JointLimits:
         object.__setattr__(self, '_neg_dq_max', -self.dq_max)
         # where the avoidance starts; a range narrower than two margins pushes to its middle
         soft_lower, soft_upper = self.lower + self.margin, self.upper - self.margin
-        middle = np.where(soft_lower > soft_upper, 0.5 * (self.lower + self.upper), np.nan)
-        object.__setattr__(self, '_soft_lower', np.where(np.isnan(middle), soft_lower, middle))
-        object.__setattr__(self, '_soft_upper', np.where(np.isnan(middle), soft_upper, middle))
+        narrow = soft_lower > soft_upper             # never true for an infinite limit
+        middle = 0.5 * (np.where(narrow, self.lower, 0.0) + np.where(narrow, self.upper, 0.0))
+        object.__setattr__(self, '_soft_lower', np.where(narrow, middle, soft_lower))
+        object.__setattr__(self, '_soft_upper', np.where(narrow, middle, soft_upper))
 
     def velocity_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) with lo <= 0 <= hi: velocity limits, tapered to 0 at the position limits."""
