@@ -9,12 +9,12 @@ description: two LWR 4 grasp, hold and release a row of 7 objects
 arms:
   arm1:
     robot: lwr4
-    namespace: left_arm
+    namespace: arm1
     base: {xyz: [0.0, 0.0, 0.6]}
     q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]
   arm2:
     robot: lwr4
-    namespace: right_arm
+    namespace: arm2
     base: {xyz: [1.5, 0.0, 0.6], rpy: [0.0, 0.0, 3.14159265358979]}
     q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]
 grasp:

@@ -7,13 +7,13 @@ description: LWR 4 (fixed) + PA10-7C on a moving Nomad XR4000, wool winding
 arms:
   arm1:
     robot: lwr4
-    namespace: left_arm
+    namespace: arm1
     base: {xyz: [0.0, 0.0, 0.6]}          # on a 0.6 m support, facing +x
     # flange 0.6 m ahead and 0.5 m above the base, tool axis horizontal (+x)
     q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]
   arm2:
     robot: pa10
-    namespace: right_arm
+    namespace: arm2
     mobile_base:
       robot: xr4000                       # arm mount 0.60 m above the floor (assumption, see URDF)
       start: [1.5, 0.0, 3.14159265358979]   # x, y, theta: facing the LWR, tools 0.3 m apart

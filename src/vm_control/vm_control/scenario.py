@@ -186,7 +186,7 @@ def _read_pose(section: Section, key: str, default: np.ndarray) -> np.ndarray:
 
 def _read_arm(s: Section, key: str, on_base: MobileBaseSetup | None = None) -> ArmSetup:
     model = load_arm(s.get('robot', str))
-    namespace = s.get('namespace', str, 'left_arm' if key == 'arm1' else 'right_arm')
+    namespace = s.get('namespace', str, key)
     q_init = s.vector('q_init', model.nq)
     try:
         model.check_q(q_init)
