@@ -55,7 +55,10 @@ class MechanismJoint:
     def __post_init__(self) -> None:
         if self.type not in JOINT_TYPES:
             raise ConfigError(f'mechanism joint {self.name!r}: type must be one of {JOINT_TYPES}, got {self.type!r}')
-        axis = np.asarray(self.axis, dtype=float)
+        try:
+            axis = np.asarray(self.axis, dtype=float)
+        except (TypeError, ValueError):
+            axis = np.zeros(0)
         norm = np.linalg.norm(axis) if axis.shape == (3,) else 0.0
         if axis.shape != (3,) or not np.isfinite(norm) or norm < 1e-12:
             raise ConfigError(f'mechanism joint {self.name!r}: axis must be a non-zero 3-vector, got {self.axis!r}')

@@ -57,8 +57,10 @@ class WoolWinding:
         for name in ('period_s', 'z_period_s'):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f'wool_winding.{name}: must be > 0, got {getattr(self, name)}')
-        if self.radius < 0.0 or self.ramp_s < 0.0:
-            raise ConfigError(f'wool_winding: radius and ramp_s must be >= 0, got {self.radius}, {self.ramp_s}')
+        if not (self.radius >= 0.0 and self.ramp_s >= 0.0) or not np.isfinite([self.radius, self.ramp_s]).all():
+            raise ConfigError(f'wool_winding: radius and ramp_s must be finite and >= 0, got {self.radius}, {self.ramp_s}')
+        if not np.isfinite(self.z_amplitude):
+            raise ConfigError(f'wool_winding.z_amplitude: must be finite, got {self.z_amplitude}')
 
     @property
     def dim(self) -> int:
@@ -85,6 +87,10 @@ class Phase:
     duration_s: float
     delta: np.ndarray       # displacement in task coordinates over the phase (zeros: hold)
 
+    def __post_init__(self) -> None:
+        if self.delta is not None:      # None only while the scenario reader fills in holds
+            object.__setattr__(self, 'delta', np.array(self.delta, dtype=float).reshape(-1))
+
 
 @dataclass(frozen=True)
 class PhasedMotion:
@@ -101,6 +107,8 @@ class PhasedMotion:
             if len(ph.delta) != len(self.phases[0].delta):
                 raise ConfigError(f'phased trajectory: phase {ph.name!r} delta has {len(ph.delta)} values, '
                                   f'the first phase has {len(self.phases[0].delta)}')
+            if not np.all(np.isfinite(ph.delta)):
+                raise ConfigError(f'phased trajectory: phase {ph.name!r} delta must be finite, got {ph.delta.tolist()}')
 
     @property
     def dim(self) -> int:
@@ -150,8 +158,11 @@ class BaseCircle:
     def __post_init__(self) -> None:
         if self.heading not in ('fixed', 'tangent'):
             raise ConfigError(f"base circle: heading must be 'fixed' or 'tangent', got {self.heading!r}")
-        if not self.period_s > 0.0 or self.radius < 0.0:
+        if not self.period_s > 0.0 or not 0.0 <= self.radius < np.inf:
             raise ConfigError(f'base circle: needs period_s > 0 and radius >= 0, got {self.period_s}, {self.radius}')
+        if not (np.isfinite(self.center_direction) and 0.0 <= self.ramp_s < np.inf):
+            raise ConfigError(f'base circle: needs a finite center_direction and ramp_s >= 0, '
+                              f'got {self.center_direction}, {self.ramp_s}')
 
     def sample(self, t: float, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(x, y, theta) and its world-frame rate (vx, vy, omega) at t [s]."""
