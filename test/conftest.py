@@ -12,3 +12,6 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config'
+
+# node fixtures (several nodes on one executor, vm-launch as a subprocess): test/node_fixtures.py
+pytest_plugins = ['node_fixtures']

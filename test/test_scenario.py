@@ -255,10 +255,6 @@ def test_mechanism_without_joints_is_refused(tmp_path) -> None:
     assert 'at least one joint, got none' in message
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason='BUG: scenario.py passes the mechanism\'s ConfigError on unchanged: '
-                   '"virtual mechanism: it needs at least one joint, got none" names neither the scenario file '
-                   'nor the key mechanism.joints')
 def test_mechanism_without_joints_names_file_and_key(tmp_path) -> None:
     path = variant(tmp_path, set_in(('mechanism', 'joints'), []))
     assert load_error(path).startswith(f'{path}: mechanism.joints: ')
@@ -275,9 +271,6 @@ def test_missing_mechanism_urdf_is_refused_naming_the_urdf(tmp_path) -> None:
     assert f'{tmp_path / "gone.urdf"}: no such file' in message
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason='BUG: scenario.py passes the URDF loader\'s ConfigError on unchanged: it names '
-                   'the URDF but not the scenario file nor the key mechanism.urdf')
 def test_broken_mechanism_urdf_names_scenario_and_key(tmp_path) -> None:
     (tmp_path / 'broken.urdf').write_text(BROKEN_URDF)
     path = variant(tmp_path, set_in(('mechanism',), {'urdf': 'broken.urdf'}))
@@ -288,7 +281,7 @@ def test_broken_arm_urdf_is_refused_naming_the_urdf(tmp_path) -> None:
     urdf = tmp_path / 'broken.urdf'
     urdf.write_text(BROKEN_URDF)
     message = load_error(variant(tmp_path, set_in(('arms', 'arm1', 'robot'), str(urdf))))
-    assert message.startswith(f'{urdf}: not well-formed XML')
+    assert f'{urdf}: not well-formed XML' in message
 
 
 def test_unknown_arm_is_refused_listing_the_known_ones(tmp_path) -> None:
@@ -296,9 +289,6 @@ def test_unknown_arm_is_refused_listing_the_known_ones(tmp_path) -> None:
     assert "unknown arm 'kr16': known are ['lwr4', 'pa10', 'pa10_set_b']" in message
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason='BUG: scenario.py passes load_arm\'s ConfigError on unchanged: it names the '
-                   'URDF but not the scenario file nor the key arms.arm1.robot')
 def test_broken_arm_urdf_names_scenario_and_key(tmp_path) -> None:
     urdf = tmp_path / 'broken.urdf'
     urdf.write_text(BROKEN_URDF)

@@ -146,9 +146,6 @@ def test_bad_scenario_as_a_real_process(tmp_path) -> None:
     assert proc.stderr.startswith(f"vm-sim: error: {bad}: top level: unknown key(s) ['typo']")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason='BUG: a YAML syntax error reaches stderr as PyYAML\'s multi-line message '
-                   '(with "<unicode string>" instead of the file name), not one line')
 def test_invalid_yaml_exits_2_with_one_line(tmp_path, capsys) -> None:
     bad = tmp_path / 'bad.yaml'
     bad.write_text('name: x\narms: [unclosed\n')
@@ -191,11 +188,6 @@ def test_missing_out_exits_2(capsys) -> None:
     assert 'the following arguments are required: --out' in capsys.readouterr().err
 
 
-@pytest.mark.xfail(strict=True, raises=(ZeroDivisionError, ValueError),
-                   reason='BUG: sim_cli applies --rate without checking it: --rate 0 raises '
-                   'ZeroDivisionError in sim.run (dt = 1 / rate), --rate -5 a numpy ValueError (negative steps), '
-                   'both as tracebacks instead of exit 2; the loader\'s 1-10000 Hz and limit_margin > dq_max dt '
-                   'checks are bypassed')
 @pytest.mark.parametrize('rate', ['0', '-5'])
 def test_bad_rate_exits_2(tmp_path, capsys, rate: str) -> None:
     code = None
@@ -207,9 +199,6 @@ def test_bad_rate_exits_2(tmp_path, capsys, rate: str) -> None:
     assert 'vm-sim: error: ' in capsys.readouterr().err
 
 
-@pytest.mark.xfail(strict=True, raises=UnboundLocalError,
-                   reason='BUG: a --duration shorter than half a control period gives 0 steps and '
-                   'sim.run fails with UnboundLocalError (k is read after an empty loop: rows[:k + 1])')
 def test_duration_shorter_than_one_period(tmp_path, capsys) -> None:
     code = None
     try:

@@ -26,6 +26,11 @@ setup(
     entry_points={
         'console_scripts': [
             'vm-sim = vm_control.sim_cli:main',
+            'vm-controller = vm_control.controller_node:main',
+            'vm-launch = vm_control.launcher:main',
+            'vm-record = vm_control.recorder_node:main',
+            'vm-play = vm_control.player:main',
+            'vm-plot = vm_control.plots:main',
         ],
     },
 )

@@ -16,5 +16,11 @@ setup(
     maintainer_email='vm@example.org',
     description='FRI 1.x codec, KRC mock, FRI bridge, mobile-base mock.',
     license='Apache-2.0',
-    entry_points={'console_scripts': []},
+    entry_points={
+        'console_scripts': [
+            'vm-fri-mock = vm_fri_mock.krc_mock_node:main',
+            'vm-fri-bridge = vm_fri_mock.fri_bridge_node:main',
+            'vm-base-mock = vm_fri_mock.base_mock_node:main',
+        ],
+    },
 )

@@ -111,11 +111,13 @@ class VmController:
         return self.vr.mechanism.inverse(T0s, guess)
 
     def step(self, t: float, q1: np.ndarray, q2: np.ndarray, T_ref: np.ndarray, V_ref: np.ndarray,
-             dt: float) -> ControlStep:
-        """One control cycle at time t [s] since start; integrates q0 over dt [s].
+             dt: float, scale: float = 1.0) -> ControlStep:
+        """One control cycle at trajectory time t [s]; integrates q0 over dt [s].
 
         ``T_ref``: reference pose of base 2 in base 1; ``V_ref``: its velocity (linear of the base-2
         origin, angular; both in base 1) as feed-forward. q1, q2 are trusted (validated upstream).
+        ``scale`` (0..1) fades the whole command in after a stop: the task feed-forward and the
+        resulting joint velocities are scaled, and q0 integrates what is really commanded.
         """
         if self.q0 is None:
             raise RuntimeError('VmController.step before start(): q0 is unknown')
@@ -126,7 +128,7 @@ class VmController:
 
         x0, J_e[:n, vr.s0] = vr.mechanism.task_at(self.q0)
         x0_ref, v0_ref = self.trajectory.sample(t, self.x0_start)
-        v_e[:n] = v0_ref + g.task_kp * (x0_ref - x0)
+        v_e[:n] = scale * v0_ref + g.task_kp * (x0_ref - x0)
 
         e_p = T_ref[:3, 3] - T[:3, 3]
         e_o = orientation_error(T_ref[:3, :3], T[:3, :3])
@@ -136,6 +138,8 @@ class VmController:
         xi = self._rest_gain * (self.q_rest - q_r) + self.limits.avoidance(q_r, self.nullspace.limit_gain)
         lo, hi = self.limits.velocity_bounds(q_r)
         res = self.ik.solve(J_e, v_e, xi, lo, hi)
+        if scale != 1.0:
+            res.dq *= scale
 
         dq0 = res.dq[vr.s0]
         self.q0 = self.q0 + dq0 * dt

@@ -9,6 +9,8 @@ Every key is checked (see ``config_reader``); the format is documented in config
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import pathlib
 from dataclasses import dataclass
 
@@ -18,7 +20,7 @@ import yaml
 from vm_control.config_reader import Section
 from vm_control.controller import Gains, NullSpaceSettings, VmController
 from vm_control.errors import ConfigError
-from vm_control.frames import inverse, orientation_error, planar_pose, pose
+from vm_control.frames import inverse, orientation_error, pose
 from vm_control.ik import PRIORITIES, DampingSettings, ExtendedJacobianIk
 from vm_control.limits import JointLimits
 from vm_control.mechanism import JOINT_TYPES, MechanismJoint, VirtualMechanism
@@ -69,6 +71,22 @@ class ControllerSettings:
     weights: np.ndarray            # (p,) diagonal of W
     limit_margin: float            # [rad] (arm joints)
 
+    def problems(self, vr: VirtualRobot) -> list[tuple[str, str]]:
+        """(key, message) for every value that cannot work with this virtual robot."""
+        found = []
+        if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 10000.0):
+            found.append(('rate_hz', f'expected 1 to 10000 [Hz], got {self.rate_hz}'))
+        if self.priority not in PRIORITIES:
+            found.append(('priority', f'expected one of {PRIORITIES}, got {self.priority!r}'))
+        weights = np.asarray(self.weights, dtype=float)
+        if weights.shape != (vr.p,) or not np.all(np.isfinite(weights)) or not np.all(weights > 0.0):
+            found.append(('weights', f'expected {vr.p} finite values > 0, got {weights.tolist()}'))
+        fastest = float(np.max(np.concatenate([vr.dq_max[vr.s1], vr.dq_max[vr.s2]])))
+        if not found and not self.limit_margin > fastest / self.rate_hz:
+            found.append(('limit_margin', f'must exceed dq_max * dt = {fastest / self.rate_hz:.4g} rad so that no '
+                                          f'step crosses a limit, got {self.limit_margin}'))
+        return found
+
 
 @dataclass
 class Scenario:
@@ -82,6 +100,7 @@ class Scenario:
     q0_init: np.ndarray
     trajectory: WoolWinding | PhasedMotion
     controller: ControllerSettings
+    launch: dict | None = None     # the node suite (read and checked by vm_control.launch_spec)
 
     def closure_reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Pose of base 2 in base 1 at t and its velocity (linear of the base-2 origin, angular), base 1."""
@@ -99,6 +118,18 @@ class Scenario:
         margin[vr.s0] = 0.01 * np.maximum(1.0, np.where(np.isfinite(vr.q_upper[vr.s0] - vr.q_lower[vr.s0]),
                                                          vr.q_upper[vr.s0] - vr.q_lower[vr.s0], 1.0))
         return JointLimits(lower=vr.q_lower, upper=vr.q_upper, dq_max=vr.dq_max, margin=margin)
+
+    def override_controller(self, **changes) -> None:
+        """Replace controller settings (rate_hz, priority, gains, ...) and check them as the loader does.
+
+        Raises:
+            ConfigError: a changed value is out of range, naming it.
+        """
+        updated = dataclasses.replace(self.controller, **changes)
+        problems = updated.problems(self.virtual_robot)
+        if problems:
+            raise ConfigError('; '.join(f'controller.{key}: {message}' for key, message in problems))
+        self.controller = updated
 
     def make_controller(self) -> VmController:
         s = self.controller
@@ -145,7 +176,7 @@ def load_scenario(path: str | pathlib.Path) -> Scenario:
     except OSError as exc:
         raise ConfigError(f'{path}: cannot read scenario: {exc.strerror}') from exc
     except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML: {exc}') from exc
+        raise ConfigError(f'{path}: not valid YAML: {_yaml_problem(exc)}') from exc
     top = Section(raw, '', str(path))
     name = top.get('name', str)
     description = top.get('description', str, '')
@@ -170,9 +201,21 @@ def load_scenario(path: str | pathlib.Path) -> Scenario:
         raise ConfigError(f'{path}: trajectory: drives {trajectory.dim} task coordinates, the mechanism task '
                           f'{mechanism.task!r} has {mechanism.task_dim}')
     controller = _read_controller(top.section('controller'), vr)
+    launch = top.get('launch', dict, None)
     top.done()
     return Scenario(name=name, path=path, description=description, arm1=arm1, arm2=arm2, mobile_base=mobile,
-                    virtual_robot=vr, q0_init=q0_init, trajectory=trajectory, controller=controller)
+                    virtual_robot=vr, q0_init=q0_init, trajectory=trajectory, controller=controller,
+                    launch=launch)
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """PyYAML's multi-line message as one line with line/column numbers (1-based)."""
+    parts = []
+    for text, mark in ((getattr(exc, 'context', None), getattr(exc, 'context_mark', None)),
+                       (getattr(exc, 'problem', None), getattr(exc, 'problem_mark', None))):
+        if text:
+            parts.append(text + (f' (line {mark.line + 1}, column {mark.column + 1})' if mark else ''))
+    return ': '.join(parts) or str(exc).splitlines()[0]
 
 
 def _read_pose(section: Section, key: str, default: np.ndarray) -> np.ndarray:
@@ -184,8 +227,16 @@ def _read_pose(section: Section, key: str, default: np.ndarray) -> np.ndarray:
     return T
 
 
+def _in_key(s: Section, key: str, load, *args):
+    """Call a loader; its ConfigError gets this scenario's file and key path in front."""
+    try:
+        return load(*args)
+    except ConfigError as exc:
+        raise s.error(key, str(exc)) from exc
+
+
 def _read_arm(s: Section, key: str, on_base: MobileBaseSetup | None = None) -> ArmSetup:
-    model = load_arm(s.get('robot', str))
+    model = _in_key(s, 'robot', load_arm, s.get('robot', str))
     namespace = s.get('namespace', str, key)
     q_init = s.vector('q_init', model.nq)
     try:
@@ -204,7 +255,7 @@ def _read_arm(s: Section, key: str, on_base: MobileBaseSetup | None = None) -> A
 
 
 def _read_mobile_base(s: Section) -> MobileBaseSetup:
-    model = load_mobile_base(s.get('robot', str, 'xr4000'))
+    model = _in_key(s, 'robot', load_mobile_base, s.get('robot', str, 'xr4000'))
     start = s.vector('start', 3)
     motion_s = s.section('motion', required=False)
     motion: BaseCircle | BaseStill = BaseStill()
@@ -228,7 +279,8 @@ def _read_mechanism(s: Section, base_dir: pathlib.Path) -> tuple[VirtualMechanis
     if s.has('urdf'):
         if s.has('joints'):
             raise s.error('urdf', 'give either joints or urdf, not both')
-        mechanism = VirtualMechanism.from_urdf(str(base_dir / s.get('urdf', str)), s.get('tip_frame', str, 'tip'), task)
+        mechanism = _in_key(s, 'urdf', VirtualMechanism.from_urdf, str(base_dir / s.get('urdf', str)),
+                            s.get('tip_frame', str, 'tip'), task)
     else:
         joints = []
         for j in s.sections('joints'):
@@ -243,18 +295,19 @@ def _read_mechanism(s: Section, base_dir: pathlib.Path) -> tuple[VirtualMechanis
                 axis = np.array(_AXES[axis_value])
             else:
                 axis = j.vector('axis', 3)
-            joints.append(MechanismJoint(
-                name=jname, type=jtype, axis=axis,
-                offset=pose(j.vector('xyz', 3, np.zeros(3)), j.vector('rpy', 3, np.zeros(3))),
-                pitch=j.get('pitch', float, 0.0), lower=j.get('lower', float, -np.inf),
-                upper=j.get('upper', float, np.inf)))
+            joints.append(_in_key(j, 'type', MechanismJoint, jname, jtype, axis,
+                                  pose(j.vector('xyz', 3, np.zeros(3)), j.vector('rpy', 3, np.zeros(3))),
+                                  j.get('pitch', float, 0.0), j.get('lower', float, -np.inf),
+                                  j.get('upper', float, np.inf)))
             j.done()
         tip = s.section('tip', required=False)
         tip_offset = None
         if tip is not None:
             tip_offset = pose(tip.vector('xyz', 3, np.zeros(3)), tip.vector('rpy', 3, np.zeros(3)))
             tip.done()
-        mechanism = VirtualMechanism.from_joints(joints, task, tip_offset)
+        if not joints:
+            raise s.error('joints', 'the virtual mechanism needs at least one joint, got none')
+        mechanism = _in_key(s, 'joints', VirtualMechanism.from_joints, joints, task, tip_offset)
     q0_init = s.vector('q_init', mechanism.n0, np.zeros(mechanism.n0))
     s.done()
     return mechanism, q0_init
@@ -287,11 +340,7 @@ def _read_trajectory(s: Section) -> WoolWinding | PhasedMotion:
 
 def _read_controller(s: Section, vr: VirtualRobot) -> ControllerSettings:
     rate_hz = s.get('rate_hz', float, 500.0)
-    if not 1.0 <= rate_hz <= 10000.0:
-        raise s.error('rate_hz', f'expected 1 to 10000 [Hz], got {rate_hz}')
     priority = s.get('priority', str, 'extended')
-    if priority not in PRIORITIES:
-        raise s.error('priority', f'expected one of {PRIORITIES}, got {priority!r}')
     g = s.section('gains', required=False)
     gains = Gains() if g is None else Gains(task_kp=g.get('task_kp', float, Gains.task_kp),
                                             closure_kp=g.get('closure_kp', float, Gains.closure_kp),
@@ -323,9 +372,9 @@ def _read_controller(s: Section, vr: VirtualRobot) -> ControllerSettings:
             weights[sl] = part
         w.done()
     margin = s.get('limit_margin', float, 0.1)
-    dt = 1.0 / rate_hz
-    if not margin > float(np.max(np.concatenate([vr.dq_max[vr.s1], vr.dq_max[vr.s2]]))) * dt:
-        raise s.error('limit_margin', f'must exceed dq_max * dt so that no step crosses a limit, got {margin}')
     s.done()
-    return ControllerSettings(rate_hz=rate_hz, priority=priority, gains=gains, damping=damping,
-                              nullspace=nullspace, weights=weights, limit_margin=margin)
+    settings = ControllerSettings(rate_hz=rate_hz, priority=priority, gains=gains, damping=damping,
+                                  nullspace=nullspace, weights=weights, limit_margin=margin)
+    for key, message in settings.problems(vr):
+        raise s.error(key, message)
+    return settings

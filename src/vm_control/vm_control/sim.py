@@ -15,6 +15,7 @@ from typing import Callable, TextIO
 
 import numpy as np
 
+from vm_control.errors import ConfigError, VmError
 from vm_control.frames import pose_error
 from vm_control.scenario import Scenario
 
@@ -62,6 +63,8 @@ def run(scenario: Scenario, duration_s: float, progress: TextIO | None = sys.std
     vr = scenario.virtual_robot
     dt = 1.0 / scenario.controller.rate_hz
     steps = int(round(duration_s / dt))
+    if steps < 1:
+        raise ConfigError(f'duration {duration_s} s is shorter than one control period ({dt} s)')
     controller = scenario.make_controller()
     limits = controller.limits
     q1, q2 = scenario.initial_configuration()
@@ -88,6 +91,7 @@ def run(scenario: Scenario, duration_s: float, progress: TextIO | None = sys.std
         step_ns[k] = time.perf_counter_ns() - t_start
         if not (np.all(np.isfinite(st.dq1)) and np.all(np.isfinite(st.dq2))):
             non_finite += 1
+            k -= 1              # nothing of this step is kept
             break
         # score the true task: q0 implied by where the arms really are and where base 2 really is
         x0_true = vr.mechanism.task_value(*_measured_task(controller, q1, q2, T_ref))
@@ -104,6 +108,8 @@ def run(scenario: Scenario, duration_s: float, progress: TextIO | None = sys.std
         bar.update(t + dt)
     bar.update(steps * dt, force=True)
     rows = rows[:k + 1]
+    if rows.shape[0] == 0:
+        raise VmError('the controller gave a non-finite command at the first step: nothing to score')
     step_us = step_ns[:k + 1] / 1e3
     col = {name: i for i, name in enumerate(columns)}
     settled = rows[:, col['t']] >= SETTLE_S

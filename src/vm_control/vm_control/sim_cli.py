@@ -28,10 +28,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--duration must be > 0, got {args.duration}')
     try:
         scenario = load_scenario(args.scenario)
-        if args.rate is not None:
-            scenario.controller.rate_hz = args.rate
-        if args.priority is not None:
-            scenario.controller.priority = args.priority
+        overrides = {key: value for key, value in (('rate_hz', args.rate), ('priority', args.priority))
+                     if value is not None}
+        scenario.override_controller(**overrides)
         result = run(scenario, args.duration, progress=None if args.quiet else sys.stderr)
     except VmError as exc:
         print(f'vm-sim: error: {exc}', file=sys.stderr)
