@@ -1,0 +1,97 @@
+"""The command guard of the controller: run only while both arms report fresh states in command mode.
+
+Pure logic, no ROS: the node feeds it arrivals and ticks. An arm is *stale* when no state has
+arrived for ``stale_cycles`` controller ticks AND for ``stale_cycles`` nominal periods of wall
+time (other sources, like the base odometry, have their own timeout; both conditions, so that neither a stalled executor nor a burst of catch-up ticks fakes a loss). Any
+arm stale, invalid or out of command mode (or the base odometry stale, where one is used) stops
+both arms at once; when everything is back, the commands fade in over ``resume_ramp_s`` with a
+quintic ramp, so the arms never see a velocity step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from vm_control.trajectories import quintic
+
+
+@dataclass
+class SourceState:
+    """Freshness of one input stream (an arm's joint states, or the base odometry)."""
+
+    name: str
+    stale_after_ticks: int
+    stale_after_s: float
+    last_arrival_s: float | None = None
+    ticks_since: int = 0
+    invalid: str | None = None          # why the last message was rejected, until a good one comes
+    in_command_mode: bool | None = None  # None: unknown (no status yet)
+
+    def fresh(self, now_s: float) -> bool:
+        if self.last_arrival_s is None:
+            return False
+        return self.ticks_since < self.stale_after_ticks or now_s - self.last_arrival_s <= self.stale_after_s
+
+
+@dataclass
+class Decision:
+    run: bool
+    scale: float          # 0..1: multiplies the commands (fade-in after a stop)
+    reason: str           # why not running ('' while running)
+    changed: bool         # run/stop switched at this tick
+
+
+@dataclass
+class SafetySupervisor:
+    period_s: float
+    stale_cycles: int = 3
+    resume_ramp_s: float = 0.5
+    require_command_mode: bool = True
+    sources: dict[str, SourceState] = field(default_factory=dict)
+    stops: int = 0
+    _running: bool = False
+    _run_since_s: float = 0.0
+
+    def add_source(self, name: str, needs_command_mode: bool, stale_after_s: float | None = None) -> None:
+        """A stream to watch; ``stale_after_s`` defaults to ``stale_cycles`` controller periods."""
+        after_s = self.stale_cycles * self.period_s if stale_after_s is None else stale_after_s
+        ticks = max(self.stale_cycles, int(round(after_s / self.period_s)))
+        self.sources[name] = SourceState(name, ticks, after_s,
+                                         in_command_mode=None if needs_command_mode else True)
+
+    def arrived(self, name: str, now_s: float) -> None:
+        src = self.sources[name]
+        src.last_arrival_s, src.ticks_since, src.invalid = now_s, 0, None
+
+    def rejected(self, name: str, why: str) -> None:
+        self.sources[name].invalid = why
+
+    def command_mode(self, name: str, in_command_mode: bool) -> None:
+        self.sources[name].in_command_mode = in_command_mode
+
+    def tick(self, now_s: float) -> Decision:
+        reason = self._why_not(now_s)
+        for src in self.sources.values():
+            src.ticks_since += 1
+        was_running = self._running
+        if reason:
+            self._running = False
+            if was_running:
+                self.stops += 1
+            return Decision(False, 0.0, reason, was_running)
+        if not was_running:
+            self._running, self._run_since_s = True, now_s
+        ramp = 1.0 if self.resume_ramp_s <= 0.0 else quintic((now_s - self._run_since_s) / self.resume_ramp_s)[0]
+        return Decision(True, ramp, '', not was_running)
+
+    def _why_not(self, now_s: float) -> str:
+        for src in self.sources.values():
+            if src.invalid:
+                return f'{src.name}: {src.invalid}'
+            if not src.fresh(now_s):
+                return f'{src.name}: no state yet' if src.last_arrival_s is None else \
+                    f'{src.name}: state stale ({now_s - src.last_arrival_s:.3f} s old)'
+            if self.require_command_mode and src.in_command_mode is not True:
+                return f'{src.name}: not in command mode' if src.in_command_mode is False else \
+                    f'{src.name}: command mode unknown (no FRI status yet)'
+        return ''

@@ -1,0 +1,192 @@
+"""The controller node against ideal fake arms on real topics: tracking, safety stops, bad input."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray
+
+from conftest import CONFIG
+from fake_arms import FakeArm, FakeBase
+from vm_control.controller_node import ControllerNode
+from vm_control.errors import ConfigError
+from vm_control.scenario import load_scenario
+from vm_msgs_py.conversions import msg_to_float64_array
+from vm_msgs_py.topics import qos_profile, topic_name, topic_spec
+
+EXP1 = CONFIG / 'scenarios' / 'exp1_dual_lwr_wool.yaml'
+SIM = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
+
+
+class Rig:
+    """Controller + two fake arms (+ fake base) spun on one executor in a background thread."""
+
+    def __init__(self, scenario_path, **params) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        sc = load_scenario(scenario_path)
+        q1, q2 = sc.initial_configuration()
+        overrides = [Parameter('scenario_file', value=str(scenario_path))]
+        overrides += [Parameter(k, value=v) for k, v in params.items()]
+        self.controller = ControllerNode(context=self.context, parameter_overrides=overrides)
+        self.arms = {key: FakeArm(arm.namespace, arm.model.joint_names, q, context=self.context)
+                     for key, arm, q in (('arm1', sc.arm1, q1), ('arm2', sc.arm2, q2))}
+        self.nodes = [self.controller, *self.arms.values()]
+        if sc.mobile_base is not None:
+            self.nodes.append(FakeBase(sc.mobile_base, context=self.context))
+        self.errors: list[np.ndarray] = []
+        self.listener = rclpy.create_node('listener', context=self.context)
+        self.listener.create_subscription(Float64MultiArray, topic_name('controller_errors'),
+                                          lambda m: self.errors.append(msg_to_float64_array(m)),
+                                          qos_profile(topic_spec('controller_errors').qos_kind))
+        self.nodes.append(self.listener)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        for n in self.nodes:
+            self.executor.add_node(n)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def wait(self, predicate, timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            time.sleep(0.01)
+        raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.thread.join(timeout=5)
+        for n in self.nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def rig_factory():
+    rigs = []
+
+    def make(path, **params):
+        rigs.append(Rig(path, **params))
+        return rigs[-1]
+    yield make
+    for r in rigs:
+        r.close()
+
+
+def moving(arm: FakeArm) -> bool:
+    with arm.lock:
+        return bool(arm.commands) and np.abs(arm.commands[-1][1]).max() > 1e-6
+
+
+def test_tracks_the_task_and_keeps_the_chain_closed(rig_factory):
+    rig = rig_factory(EXP1)
+    rig.wait(lambda: moving(rig.arms['arm1']), 20.0, 'arm 1 to be commanded')
+    rig.wait(lambda: len(rig.errors) > 200, 30.0, '200 controller error samples (2 s at 100 Hz)')
+    errors = np.array(rig.errors[-100:])
+    task, closure_m, closure_rad = errors[:, 0], errors[:, 1], errors[:, 2]
+    assert task.max() < 2e-3 and closure_m.max() < 2e-3 and closure_rad.max() < 1e-2, errors[-1]
+    assert rig.controller.supervisor.stops == 0
+
+
+def test_tracks_with_the_base_driving_its_circle(rig_factory):
+    rig = rig_factory(SIM)
+    rig.wait(lambda: len(rig.errors) > 200, 40.0, '200 controller error samples')
+    errors = np.array(rig.errors[-100:])
+    assert errors[:, 0].max() < 2e-3 and errors[:, 1].max() < 2e-3, errors[-1]
+
+
+def test_losing_one_arm_stops_both_within_three_cycles_and_resumes(rig_factory):
+    rig = rig_factory(EXP1)
+    arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
+    rig.wait(lambda: moving(arm1) and moving(arm2), 20.0, 'both arms to be commanded')
+    time.sleep(0.5)
+    arm1.publishing = False
+    t_stop = time.monotonic()
+    rig.wait(lambda: rig.controller.supervisor.stops >= 1, 5.0, 'a safety stop')
+    time.sleep(0.3)
+    with arm2.lock:
+        after = [c for t, c in arm2.commands if t > t_stop]
+    period = 1.0 / 500.0
+    # every command after the loss is zero, but for those computed within 3 cycles (+ delivery)
+    late = [c for t, c in arm2.commands if t > t_stop + 3 * period + 0.05]
+    assert late and all(np.all(c == 0.0) for c in late)
+    assert any(np.all(c == 0.0) for c in after)
+    # resume: fade in, no jump (commands grow from zero)
+    n_before = len(arm2.commands)
+    arm1.publishing = True
+    rig.wait(lambda: moving(arm2), 10.0, 'commands to resume')
+    time.sleep(0.3)
+    with arm2.lock:
+        resumed = [np.abs(c).max() for _, c in arm2.commands[n_before:]]
+    first_moving = next(i for i, v in enumerate(resumed) if v > 0)
+    steps = np.diff(resumed[first_moving:])
+    assert resumed[first_moving] < 0.02 and np.abs(steps).max() < 0.02, resumed[first_moving:first_moving + 10]
+
+
+def test_arm_leaving_command_mode_stops_both(rig_factory):
+    rig = rig_factory(EXP1)
+    arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
+    rig.wait(lambda: moving(arm2), 20.0, 'arm 2 to be commanded')
+    arm1.state = 'MON'
+    rig.wait(lambda: rig.controller.supervisor.stops >= 1, 5.0, 'a safety stop')
+    time.sleep(0.2)
+    with arm2.lock:
+        assert np.all(arm2.commands[-1][1] == 0.0)
+
+
+def test_nan_in_a_joint_state_moves_nothing_and_recovers(rig_factory):
+    rig = rig_factory(EXP1)
+    arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
+    rig.wait(lambda: moving(arm2), 20.0, 'arm 2 to be commanded')
+    arm1.inject_nan = True
+    rig.wait(lambda: rig.controller.rejected > 0, 5.0, 'a rejected joint state')
+    time.sleep(0.2)
+    with arm1.lock, arm2.lock:
+        assert np.all(arm1.commands[-1][1] == 0.0) and np.all(arm2.commands[-1][1] == 0.0)
+        assert np.all(np.isfinite(arm1.q)) and np.all(np.isfinite(arm2.q))
+    arm1.inject_nan = False
+    rig.wait(lambda: moving(arm2), 10.0, 'commands to resume after the NaN')
+
+
+def test_no_command_moves_before_both_arms_report(rig_factory):
+    rig = rig_factory(EXP1)
+    arm1 = rig.arms['arm1']
+    rig.arms['arm2'].publishing = False
+    time.sleep(1.0)
+    with arm1.lock:
+        assert arm1.commands and all(np.all(c == 0.0) for _, c in arm1.commands)
+
+
+@pytest.mark.parametrize('params,match', [
+    ({'rate_hz': 0.0}, 'rate_hz'),
+    ({'priority': 'lexicographic'}, 'priority'),
+    ({'gains.task_kp': -1.0}, 'task_kp'),
+    ({'weights': [1.0, 2.0]}, 'weights'),
+    ({'stale_cycles': 0}, 'stale_cycles'),
+])
+def test_bad_parameters_are_refused_naming_them(params, match):
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        overrides = [Parameter('scenario_file', value=str(EXP1))] + [Parameter(k, value=v) for k, v in params.items()]
+        with pytest.raises(ConfigError, match=match):
+            ControllerNode(context=context, parameter_overrides=overrides)
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_missing_scenario_file_parameter_is_an_error():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        with pytest.raises(Exception, match='scenario_file'):
+            ControllerNode(context=context)
+    finally:
+        rclpy.try_shutdown(context=context)

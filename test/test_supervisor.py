@@ -1,0 +1,122 @@
+"""SafetySupervisor: both arms fresh and in command mode, or nothing moves; fade-in after a stop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vm_control.supervisor import SafetySupervisor
+
+PERIOD = 0.002
+
+
+def make(**kw) -> SafetySupervisor:
+    sup = SafetySupervisor(PERIOD, **kw)
+    sup.add_source('arm1', needs_command_mode=True)
+    sup.add_source('arm2', needs_command_mode=True)
+    return sup
+
+
+def feed(sup, now, names=('arm1', 'arm2'), cmd=True):
+    for n in names:
+        sup.arrived(n, now)
+        sup.command_mode(n, cmd)
+
+
+def test_nothing_runs_before_both_arms_report_in_command_mode():
+    sup = make()
+    assert 'no state yet' in sup.tick(0.0).reason
+    feed(sup, 0.0, ('arm1',))
+    assert 'arm2: no state yet' in sup.tick(0.001).reason
+    feed(sup, 0.002, cmd=False)
+    assert 'not in command mode' in sup.tick(0.002).reason
+    feed(sup, 0.004)
+    d = sup.tick(0.004)
+    assert d.run and d.changed and d.scale == 0.0
+
+
+def test_unknown_command_mode_is_not_command_mode():
+    sup = make()
+    sup.arrived('arm1', 0.0)
+    sup.arrived('arm2', 0.0)
+    assert 'command mode unknown' in sup.tick(0.0).reason
+    sup2 = make(require_command_mode=False)
+    sup2.arrived('arm1', 0.0)
+    sup2.arrived('arm2', 0.0)
+    assert sup2.tick(0.0).run
+
+
+def test_stale_after_three_cycles_by_ticks_and_time():
+    sup = make(resume_ramp_s=0.0)
+    feed(sup, 0.0)
+    assert sup.tick(0.0).run
+    sup.arrived('arm1', 0.0)
+    # arm2 silent: ticks 1, 2 still fresh; at tick 3 with > 3 periods elapsed it is stale
+    t = 0.0
+    for k in range(1, 3):
+        t = k * PERIOD
+        sup.arrived('arm1', t)
+        assert sup.tick(t).run
+    t = 3.5 * PERIOD
+    sup.arrived('arm1', t)
+    d = sup.tick(t)
+    assert not d.run and d.changed and 'arm2: state stale' in d.reason and sup.stops == 1
+
+
+def test_a_burst_of_catch_up_ticks_is_not_a_loss():
+    """Ticks that come back to back after a stalled executor: the time test keeps the arm fresh."""
+    sup = make(resume_ramp_s=0.0)
+    feed(sup, 1.0)
+    for _ in range(10):
+        assert sup.tick(1.0 + 1e-5).run
+
+
+def test_a_stalled_executor_is_not_a_loss_when_states_were_queued():
+    sup = make(resume_ramp_s=0.0)
+    feed(sup, 0.0)
+    sup.tick(0.0)
+    feed(sup, 0.5)          # the states queued during the stall arrive first
+    assert sup.tick(0.5).run
+
+
+def test_rejected_message_stops_at_once_until_a_good_one():
+    sup = make(resume_ramp_s=0.0)
+    feed(sup, 0.0)
+    assert sup.tick(0.0).run
+    sup.rejected('arm1', 'NaN in q')
+    d = sup.tick(0.0005)
+    assert not d.run and 'arm1: NaN in q' in d.reason
+    feed(sup, 0.001)
+    assert sup.tick(0.001).run
+
+
+def test_fade_in_is_a_continuous_quintic_from_zero_to_one():
+    sup = make(resume_ramp_s=0.5)
+    scales = []
+    for k in range(400):
+        t = k * PERIOD
+        feed(sup, t)
+        scales.append(sup.tick(t).scale)
+    scales = np.array(scales)
+    assert scales[0] == 0.0 and scales[-1] == 1.0
+    assert np.all(np.diff(scales) >= 0.0) and np.abs(np.diff(scales)).max() < 0.01
+    assert scales[125] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_odometry_source_has_its_own_timeout():
+    sup = make(resume_ramp_s=0.0)
+    sup.add_source('base', needs_command_mode=False, stale_after_s=0.1)
+    feed(sup, 0.0)
+    sup.arrived('base', 0.0)
+    t = 0.0
+    for k in range(1, 40):           # 78 ms without odometry at 500 Hz: still fresh
+        t = k * PERIOD
+        feed(sup, t)
+        assert sup.tick(t).run
+    for k in range(40, 51):          # 50 ticks and 0.1 s without odometry: stale
+        t = k * PERIOD
+        feed(sup, t)
+        sup.tick(t)
+    t = 0.11
+    feed(sup, t)
+    assert 'base: state stale' in sup.tick(t).reason
