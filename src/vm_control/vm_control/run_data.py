@@ -1,0 +1,86 @@
+"""A recorded run as time series: what the plots and the bag metrics are computed from.
+
+Built from a bag (the topics of the vm_msgs_py table, decoded) or from a ``vm-sim`` output
+directory (trajectories.csv), so both kinds of run give the same figures.
+"""
+
+from __future__ import annotations
+
+import pathlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Series:
+    """Samples of one signal: times [s since the run's start] and values (N x k)."""
+
+    t: np.ndarray
+    values: np.ndarray
+    names: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def rate_hz(self) -> float:
+        """Mean sample rate over the series [Hz]."""
+        if len(self) < 2:
+            return 0.0
+        return float((len(self) - 1) / (self.t[-1] - self.t[0]))
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        """Values linearly interpolated at times t, column by column."""
+        return np.column_stack([np.interp(t, self.t, self.values[:, i]) for i in range(self.values.shape[1])])
+
+
+@dataclass
+class RunData:
+    """Everything the figures need; a missing signal is None."""
+
+    name: str
+    scenario_path: str | None = None              # the scenario the run was made with, if it says
+    mechanism_reference: Series | None = None     # task coordinates
+    mechanism_actual: Series | None = None
+    closure_reference: Series | None = None       # base 2 in base 1: x y z qx qy qz qw
+    closure_actual: Series | None = None
+    joints: dict[str, Series] = field(default_factory=dict)          # arm -> q [rad]
+    commands: dict[str, Series] = field(default_factory=dict)        # arm -> dq commanded [rad/s]
+    wrenches: dict[str, Series] = field(default_factory=dict)        # arm -> Fx Fy Fz Tx Ty Tz
+    external_torques: dict[str, Series] = field(default_factory=dict)
+    base_odom: Series | None = None                                  # x y theta
+    errors: Series | None = None                                     # /vm_controller/errors
+    perturbations: dict[str, Series] = field(default_factory=dict)   # arm -> injected joint velocity
+    topic_counts: dict[str, int] = field(default_factory=dict)
+    topic_rates_hz: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def from_sim_dir(cls, directory: str | pathlib.Path) -> 'RunData':
+        """A ``vm-sim --out DIR`` result (trajectories.csv)."""
+        directory = pathlib.Path(directory)
+        csv = directory / 'trajectories.csv'
+        header = csv.read_text().split('\n', 1)[0].split(',')
+        rows = np.loadtxt(csv, delimiter=',', skiprows=1, ndmin=2)
+        col = {name: i for i, name in enumerate(header)}
+        t = rows[:, col['t']]
+
+        def pick(prefix: str) -> tuple[np.ndarray, list[str]]:
+            names = [h for h in header if h.startswith(prefix)]
+            return rows[:, [col[n] for n in names]], [n[len(prefix):] for n in names]
+
+        ref, names = pick('x0_ref_')
+        run = cls(name=directory.name)
+        run.mechanism_reference = Series(t, ref, names)
+        run.mechanism_actual = Series(t, rows[:, [col[f'x0_{n}'] for n in names]], names)
+        for arm in ('1', '2'):
+            q, qn = pick(f'q{arm}_')
+            dq, _ = pick(f'dq{arm}_')
+            run.joints[f'arm{arm}'] = Series(t, q, qn)
+            run.commands[f'arm{arm}'] = Series(t, dq, qn)
+        base2 = rows[:, [col['base2_x'], col['base2_y'], col['base2_z']]]
+        run.closure_reference = Series(t, base2, ['x', 'y', 'z'])
+        err = rows[:, [col['task_error'], col['closure_error_m'], col['closure_error_rad'], col['sigma_min'],
+                       col['damping']]]
+        run.errors = Series(t, err, ['task_error_norm', 'closure_position_error', 'closure_orientation_error',
+                                     'min_singular_value', 'damping'])
+        return run

@@ -1,0 +1,44 @@
+"""vm-plot: figures and metrics from a vm-sim run (bags: see test_plots_bag.py)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from conftest import CONFIG
+from vm_control import plots
+from vm_control.sim_cli import main as vm_sim
+
+SIM = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
+
+
+@pytest.fixture(scope='module')
+def sim_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp('sim')
+    assert vm_sim([str(SIM), '--duration', '3', '--out', str(out), '--quiet']) == 0
+    return out
+
+
+def test_figures_and_metrics_from_a_sim_run(sim_run, tmp_path):
+    out = tmp_path / 'plots'
+    assert plots.main([str(sim_run), '--out', str(out), '--scenario', str(SIM)]) == 0
+    for name in ('base_motion.png', 'task.png', 'hold.png', 'snapshots.png'):
+        data = (out / name).read_bytes()
+        assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000, name
+    m = json.loads((out / 'metrics.json').read_text())
+    sim_m = json.loads((sim_run / 'metrics.json').read_text())
+    # the plot metrics are recomputed from the trajectories alone and agree with vm-sim's
+    assert m['task_rms_m'] == pytest.approx(sim_m['task_rms_m'], rel=1e-3)
+    assert m['task_max_m'] == pytest.approx(sim_m['task_max_m'], rel=1e-3)
+    assert m['closure_max_m'] == pytest.approx(sim_m['closure_max_m'], rel=1e-3)
+
+
+def test_without_scenario_no_snapshots(sim_run, tmp_path):
+    assert plots.main([str(sim_run), '--out', str(tmp_path)]) == 0
+    assert not (tmp_path / 'snapshots.png').exists() and (tmp_path / 'task.png').exists()
+
+
+def test_missing_run_is_a_clear_error(tmp_path, capsys):
+    assert plots.main([str(tmp_path / 'nope'), '--out', str(tmp_path / 'o')]) == 2
+    assert 'vm-plot: error: ' in capsys.readouterr().err
