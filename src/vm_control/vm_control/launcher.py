@@ -1,0 +1,333 @@
+"""``vm-launch SCENARIO [--duration S] [--record DIR] [--set node.param:=value ...]``: run a scenario's nodes.
+
+Starts every node of the scenario's ``launch:`` section (see :mod:`vm_control.launch_spec`) as its
+own process, with the command line launch_ros would build, and supervises them as ``ros2 launch``
+does: each output line is prefixed with ``[label]``; Ctrl-C (SIGINT) or SIGTERM to the launcher,
+``--duration``, the exit of a ``required`` node or of every node ends the launch; then every child
+gets SIGINT, SIGTERM after ``--sigterm-timeout``, SIGKILL after ``--sigkill-timeout`` more, in
+reverse start order. ``--record DIR`` starts the recorder (``vm-record -o DIR``) first and stops it
+last, with SIGINT, so that it finalises the bag. A node that dies is reported with its exit code
+and last lines. Exit status: 0 if every child ended with 0, 1 if not, 2 on bad input (nothing
+started).
+
+Children run in their own process groups (a terminal's Ctrl-C reaches the launcher only, which
+decides the order) and get SIGTERM if the launcher itself dies. Their environment has
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set (see :mod:`vm_msgs_py.env`) and
+``PYTHONUNBUFFERED=1``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import ctypes
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import IO, Optional, Sequence
+
+from vm_control.errors import VmError
+from vm_control.launch_spec import RECORDER_LABEL, apply_sets, load_launch, node_command, record_command
+from vm_msgs_py.env import ensure_localhost_discovery, localhost_env
+
+PROG = 'vm-launch'
+RECORDER_STARTUP_S = 2.0       # [s] at most, waiting for the recorder's first output line before the nodes
+LAST_LINES = 15                # lines of output kept per child for the death report
+_POLL_S = 0.05
+_PR_SET_PDEATHSIG = 1
+
+
+@dataclass
+class Child:
+    """One supervised process."""
+
+    label: str
+    cmd: list[str]
+    required: bool
+    popen: Optional[subprocess.Popen] = None
+    started_s: float = 0.0
+    ended_s: Optional[float] = None
+    signals_sent: list[str] = field(default_factory=list)
+    lines: collections.deque = field(default_factory=lambda: collections.deque(maxlen=LAST_LINES))
+    readers: list[threading.Thread] = field(default_factory=list)
+    reported: bool = False
+
+    @property
+    def returncode(self) -> Optional[int]:
+        return None if self.popen is None else self.popen.returncode
+
+    def running(self) -> bool:
+        return self.popen is not None and self.popen.poll() is None
+
+    def how_ended(self) -> str:
+        if not self.signals_sent:
+            return 'exited by itself'
+        last = self.signals_sent[-1]
+        return 'stopped by SIGINT' if last == 'SIGINT' else f'needed {last}'
+
+
+def describe_exit(code: Optional[int]) -> str:
+    if code is None:
+        return 'still running'
+    if code < 0:
+        try:
+            return f'exit code {code} ({signal.Signals(-code).name})'
+        except ValueError:
+            return f'exit code {code}'
+    return f'exit code {code}'
+
+
+class Supervisor:
+    """Starts children, forwards output with prefixes, stops them in order, reports."""
+
+    def __init__(self, sigterm_timeout_s: float = 5.0, sigkill_timeout_s: float = 5.0,
+                 out: Optional[IO[str]] = None, err: Optional[IO[str]] = None) -> None:
+        self.sigterm_timeout_s = sigterm_timeout_s
+        self.sigkill_timeout_s = sigkill_timeout_s
+        self.out = out or sys.stdout                     # children's stdout lines
+        self.err = err or sys.stderr                     # children's stderr lines and the launcher's own
+        self.children: list[Child] = []
+        self.stop_reason: Optional[str] = None
+        self.signal_count = 0
+        self.failed_to_start = False
+        self._print_lock = threading.Lock()
+        self._env = localhost_env(PYTHONUNBUFFERED='1')
+
+    # ---- output ----
+
+    def log(self, text: str) -> None:
+        with self._print_lock:
+            print(f'[{PROG}] {text}', file=self.err, flush=True)
+
+    def _pump(self, child: Child, stream: IO[bytes], out: IO[str]) -> None:
+        """Reader thread: prefixed lines to ``out``. Drains to EOF even if ``out`` breaks (no child blocks)."""
+        for raw in iter(stream.readline, b''):
+            text = raw.decode('utf-8', 'replace').rstrip('\r\n')
+            child.lines.append(text)
+            with self._print_lock:
+                try:
+                    print(f'[{child.label}] {text}', file=out, flush=True)
+                except (OSError, ValueError):
+                    pass
+        stream.close()
+
+    # ---- processes ----
+
+    def spawn(self, label: str, cmd: list[str], required: bool) -> Child:
+        child = Child(label, cmd, required)
+        self.children.append(child)
+        try:
+            child.popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                           stderr=subprocess.PIPE, env=self._env, process_group=0,
+                                           preexec_fn=_die_with_parent)
+        except OSError as exc:
+            self.log(f'ERROR: cannot start {label}: {exc}')
+            self.failed_to_start = True
+            self.stop_reason = self.stop_reason or f'{label} could not start'
+            return child
+        child.started_s = time.monotonic()
+        self.log(f'started {label} (pid {child.popen.pid}): {shlex.join(cmd)}')
+        for stream, out in ((child.popen.stdout, self.out), (child.popen.stderr, self.err)):
+            reader = threading.Thread(target=self._pump, args=(child, stream, out), daemon=True,
+                                      name=f'{PROG}-{label}')
+            reader.start()
+            child.readers.append(reader)
+        return child
+
+    def _on_signal(self, signum, frame) -> None:
+        self.signal_count += 1
+        if self.stop_reason is None:
+            self.stop_reason = f'{signal.Signals(signum).name} received'
+
+    def reap(self, stopping: bool = False) -> None:
+        """Note children that ended; report deaths; decide whether the launch must end."""
+        for child in self.children:
+            if child.popen is None or child.ended_s is not None or child.popen.poll() is None:
+                continue
+            child.ended_s = time.monotonic()
+            if child.signals_sent:
+                continue
+            for reader in child.readers:                # let the last lines arrive before reporting
+                reader.join(timeout=1.0)
+            code = child.popen.returncode
+            if code != 0:
+                child.reported = True
+                tail = '\n'.join(f'[{PROG}]   [{child.label}] {line}' for line in child.lines)
+                tail = tail or f'[{PROG}]   (no output)'
+                self.log(f'ERROR: {child.label} (pid {child.popen.pid}) died: {describe_exit(code)} after '
+                         f'{child.ended_s - child.started_s:.1f} s; last lines:\n{tail}')
+            else:
+                self.log(f'{child.label} (pid {child.popen.pid}) exited by itself with exit code 0')
+            if not stopping and self.stop_reason is None:
+                if child.required:
+                    self.stop_reason = f'required {child.label} exited'
+                elif child.label == RECORDER_LABEL:
+                    self.stop_reason = 'the recorder exited'
+        nodes = [c for c in self.children if c.label != RECORDER_LABEL]
+        if not stopping and self.stop_reason is None and nodes and all(c.ended_s is not None for c in nodes):
+            self.stop_reason = 'every node exited'
+
+    def stop(self, children: Sequence[Child]) -> None:
+        """SIGINT, then SIGTERM, then SIGKILL, each to the ones still running, in the given order."""
+        phases = ((signal.SIGINT, self.sigterm_timeout_s), (signal.SIGTERM, self.sigkill_timeout_s),
+                  (signal.SIGKILL, 5.0))
+        for index, (sig, timeout_s) in enumerate(phases):
+            running = [c for c in children if c.running()]
+            if not running:
+                return
+            if index:
+                self.log(f'{", ".join(c.label for c in running)}: still running {phases[index - 1][1]:g} s '
+                         f'after {phases[index - 1][0].name}, sending {sig.name}')
+            for child in running:
+                child.signals_sent.append(sig.name)
+                try:
+                    child.popen.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+            seen = self.signal_count
+            deadline = time.monotonic() + timeout_s
+            while any(c.running() for c in running) and time.monotonic() < deadline:
+                if self.signal_count > seen:            # another Ctrl-C: escalate now
+                    break
+                time.sleep(_POLL_S)
+            self.reap(stopping=True)
+
+    def run(self, nodes: Sequence[tuple[str, list[str], bool]], record_cmd: Optional[list[str]],
+            duration_s: Optional[float]) -> int:
+        """Run the launch to its end; return the exit status (0: every child ended with 0)."""
+        handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+        previous = {s: signal.signal(s, self._on_signal) for s in handled}
+        recorder = None
+        try:
+            if record_cmd:
+                recorder = self.spawn(RECORDER_LABEL, record_cmd, required=True)
+                deadline = time.monotonic() + RECORDER_STARTUP_S
+                while (recorder.running() and not recorder.lines and self.stop_reason is None
+                       and time.monotonic() < deadline):
+                    time.sleep(_POLL_S)
+                self.reap()
+            for label, cmd, required in nodes:
+                if self.stop_reason is not None:
+                    break
+                self.spawn(label, cmd, required)
+            deadline = None if duration_s is None else time.monotonic() + duration_s
+            while self.stop_reason is None:
+                self.reap()
+                if deadline is not None and time.monotonic() >= deadline and self.stop_reason is None:
+                    self.stop_reason = f'--duration {duration_s:g} s elapsed'
+                time.sleep(_POLL_S)
+            self.log(f'stopping: {self.stop_reason}')
+        finally:
+            try:
+                self.stop([c for c in reversed(self.children) if c is not recorder])
+                if recorder is not None and recorder.running():
+                    self.log('nodes stopped; stopping the recorder last')
+                    self.stop([recorder])
+            finally:
+                for sig, handler in previous.items():
+                    signal.signal(sig, handler)
+        for child in self.children:
+            for reader in child.readers:
+                reader.join(timeout=2.0)
+        self.reap(stopping=True)
+        return self.summary()
+
+    def summary(self) -> int:
+        ok = not self.failed_to_start
+        for child in self.children:
+            if child.popen is None:
+                self.log(f'{child.label}: not started')
+                continue
+            code = child.returncode
+            ok = ok and code == 0
+            ran = (child.ended_s or time.monotonic()) - child.started_s
+            self.log(f'{child.label}: pid {child.popen.pid}, {describe_exit(code)}, ran {ran:.1f} s, '
+                     f'{child.how_ended()}')
+            if code != 0 and not child.reported and child.lines:
+                self.log('  last lines:\n' + '\n'.join(f'[{PROG}]   [{child.label}] {line}'
+                                                        for line in list(child.lines)[-5:]))
+        self.log('all stopped cleanly' if ok else 'FAILED: not every process ended with exit code 0')
+        return 0 if ok else 1
+
+
+def _load_libc():
+    try:
+        return ctypes.CDLL(None, use_errno=True) if sys.platform.startswith('linux') else None
+    except OSError:
+        return None
+
+
+_LIBC = _load_libc()
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the launcher dies (Linux), so no node outlives it."""
+    if _LIBC is not None:
+        _LIBC.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+
+
+def _one_line(text: str) -> str:
+    return '; '.join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0].strip('`'))
+    parser.add_argument('scenario', help='scenario file with a launch: section (config/scenarios/*.yaml)')
+    parser.add_argument('--duration', type=float, default=None, metavar='S',
+                        help='stop everything after S seconds (default: run until Ctrl-C)')
+    parser.add_argument('--record', default=None, metavar='DIR',
+                        help='also run the recorder into bag directory DIR (started first, stopped last)')
+    parser.add_argument('--record-command', default=None, metavar='CMD',
+                        help="recorder argv prefix instead of the scenario's (default vm-record), e.g. "
+                             "'python fake_recorder.py'")
+    parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM:=VALUE',
+                        help='override a parameter of node NODE (its name, or ns/name); repeatable')
+    parser.add_argument('--sigterm-timeout', type=float, default=5.0, metavar='S',
+                        help='SIGTERM a child that is still running S s after SIGINT (default 5)')
+    parser.add_argument('--sigkill-timeout', type=float, default=5.0, metavar='S',
+                        help='SIGKILL a child that is still running S s after SIGTERM (default 5)')
+    parser.add_argument('--dry-run', action='store_true',
+                        help='print the command lines (and write the parameter files) without starting')
+    return parser
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    for name in ('duration', 'sigterm_timeout', 'sigkill_timeout'):
+        value = getattr(args, name)
+        if value is not None and not value > 0.0:
+            parser.error(f'--{name.replace("_", "-")} must be > 0, got {value}')
+    params_dir = tempfile.mkdtemp(prefix='vm_launch_')
+    try:
+        try:
+            spec = apply_sets(load_launch(args.scenario), args.set)
+            nodes = [(node.label, node_command(node, params_dir), node.required) for node in spec.nodes]
+            record_cmd = None
+            if args.record:
+                command = shlex.split(args.record_command) if args.record_command else None
+                record_cmd = record_command(spec, args.record, command)
+        except VmError as exc:
+            print(f'{PROG}: error: {_one_line(exc)}', file=sys.stderr)
+            return 2
+        if args.dry_run:
+            for label, cmd in ([(RECORDER_LABEL, record_cmd)] if record_cmd else []) + [n[:2] for n in nodes]:
+                print(f'{label}: {shlex.join(cmd)}')
+            print(f'(parameter files kept in {params_dir})')
+            params_dir = None
+            return 0
+        ensure_localhost_discovery()
+        return Supervisor(args.sigterm_timeout, args.sigkill_timeout).run(nodes, record_cmd, args.duration)
+    finally:
+        if params_dir is not None:
+            shutil.rmtree(params_dir, ignore_errors=True)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,383 @@
+"""vm-launch and the launch: schema: command lines as launch_ros builds them, real child processes.
+
+The nodes here are the helpers of test/helpers/ (a tiny rclpy node that prints its name, namespace
+and parameters; a process that ignores SIGINT/SIGTERM), not the suite's nodes.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import threading
+import types
+
+import pytest
+import yaml
+
+from conftest import CONFIG, REPO
+from node_fixtures import vm_launch_command, wait_for
+from vm_control import launch_spec, launcher
+from vm_control.errors import ConfigError
+
+HELPERS = pathlib.Path(__file__).resolve().parent / 'helpers'
+DUMMY = ['python', str(HELPERS / 'dummy_node.py')]
+STUBBORN = ['python', str(HELPERS / 'stubborn.py')]
+BASE_SCENARIO = yaml.safe_load((CONFIG / 'scenarios' / 'exp1_dual_lwr_wool.yaml').read_text())
+CHATTER = {'/vmtest/chatter': 'std_msgs/msg/String'}
+LAUNCH_DIR = REPO / 'src' / 'vm_control' / 'launch'
+
+
+def write_scenario(tmp_path: pathlib.Path, launch: dict, name: str = 'scenario.yaml') -> pathlib.Path:
+    """exp1's robots and task with the given launch: section."""
+    data = copy.deepcopy(BASE_SCENARIO)
+    data['launch'] = launch
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def talker_listener(tmp_path: pathlib.Path, **listener_params) -> dict:
+    (tmp_path / 'talker.yaml').write_text('/**:\n  ros__parameters:\n    from_file: 7\n    rate_hz: 10.0\n')
+    return {
+        'topics': dict(CHATTER),
+        'nodes': [
+            {'name': 'talker', 'namespace': 'vmtest', 'cmd': DUMMY, 'params_file': 'talker.yaml',
+             'parameters': {'publish_topic': 'chatter', 'scenario_file': '$(scenario)',
+                            'nested': {'gains': [1, 2.5]}},
+             'ros_args': ['-p', 'via_p:=hello']},
+            {'name': 'listener', 'cmd': DUMMY, 'parameters': {'subscribe_topic': 'heard', **listener_params},
+             'remappings': {'heard': '/vmtest/chatter'}},
+        ],
+    }
+
+
+def run_launch(args: list[str], timeout_s: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run([*vm_launch_command(), *map(str, args)], stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, timeout=timeout_s)
+
+
+def lines_of(output: str, prefix: str) -> list[str]:
+    return [line[len(prefix):] for line in output.splitlines() if line.startswith(prefix)]
+
+
+# ---- the schema and the command lines ----
+
+def test_launch_section_is_read_with_paths_placeholders_and_dotted_names(tmp_path):
+    path = write_scenario(tmp_path, talker_listener(tmp_path))
+    spec = launch_spec.load_launch(path)
+    talker, listener = spec.nodes
+    assert (talker.label, talker.name, talker.namespace, talker.fully_qualified_name) == \
+        ('vmtest/talker', 'talker', '/vmtest', '/vmtest/talker')
+    assert talker.params_files == ((tmp_path / 'talker.yaml').resolve(),)
+    assert talker.parameters == {'publish_topic': 'chatter', 'scenario_file': str(path.resolve()),
+                                 'nested.gains': [1.0, 2.5]}
+    assert (listener.label, listener.namespace, listener.remappings) == \
+        ('listener', None, (('heard', '/vmtest/chatter'),))
+    assert spec.topics['/vmtest/chatter'] == 'std_msgs/msg/String'
+    assert spec.topics['/arm2/joint_states'] == 'sensor_msgs/msg/JointState'
+
+
+def test_record_topics_expand_table_keys_per_arm(tmp_path):
+    launch = talker_listener(tmp_path)
+    launch['record'] = {'topics': ['joint_states', '/base/odom', '/vmtest/chatter']}
+    spec = launch_spec.load_launch(write_scenario(tmp_path, launch))
+    assert spec.record.topics == ('/arm1/joint_states', '/arm2/joint_states', '/base/odom', '/vmtest/chatter')
+    cmd = launch_spec.record_command(spec, tmp_path / 'bag')
+    assert cmd[0] == os.path.join(sys.prefix, 'lib', 'vm_control', 'vm-record')     # ros2 run's place
+    assert cmd[1:] == ['-o', str(tmp_path / 'bag'), '--topics', *spec.record.topics]
+
+
+def test_other_arm_namespaces_reach_the_table_topics_and_vm_record(tmp_path):
+    raw = {'nodes': [{'name': 'n', 'cmd': DUMMY, 'remappings': {'js': '/left/joint_states'}}]}
+    spec = launch_spec.read_launch(raw, tmp_path / 'x.yaml', arms=('left', 'right'))
+    assert '/right/velocity_controller/commands' in spec.topics and '/arm1/joint_states' not in spec.topics
+    assert launch_spec.record_command(spec, tmp_path / 'bag')[-3:] == ['--arms', 'left', 'right']
+
+
+def test_node_command_is_what_launch_ros_builds(tmp_path):
+    spec = launch_spec.apply_sets(launch_spec.load_launch(write_scenario(tmp_path, talker_listener(tmp_path))),
+                                  ['vmtest/talker.rate_hz:=50', 'listener.flag:=true'])
+    talker, listener = spec.nodes
+    cmd = launch_spec.node_command(talker, tmp_path)
+    assert cmd[:-1] == [sys.executable, str(HELPERS / 'dummy_node.py'), '--ros-args', '-p', 'via_p:=hello',
+                        '--ros-args', '-r', '__node:=talker', '-r', '__ns:=/vmtest',
+                        '--params-file', str((tmp_path / 'talker.yaml').resolve()), '--params-file']
+    assert pathlib.Path(cmd[-1]).name.startswith('launch_params_')
+    assert yaml.safe_load(pathlib.Path(cmd[-1]).read_text()) == {'/vmtest/talker': {'ros__parameters': {
+        'publish_topic': 'chatter', 'scenario_file': str(spec.scenario_path), 'nested.gains': [1.0, 2.5],
+        'rate_hz': 50}}}
+    cmd = launch_spec.node_command(listener, tmp_path)
+    assert cmd[2:] == ['--ros-args', '-r', '__node:=listener', '--params-file', cmd[6],
+                       '-r', 'heard:=/vmtest/chatter']
+    assert yaml.safe_load(pathlib.Path(cmd[6]).read_text()) == \
+        {'/**': {'ros__parameters': {'subscribe_topic': 'heard', 'flag': True}}}   # no namespace: /**
+
+
+def test_package_executables_resolve_as_ros2_run(tmp_path):
+    launch = {'nodes': [{'name': 'sim', 'package': 'vm_control', 'executable': 'vm-sim', 'namespace': ''}]}
+    node, = launch_spec.load_launch(write_scenario(tmp_path, launch)).nodes
+    assert launch_spec.node_command(node, tmp_path) == [
+        os.path.join(sys.prefix, 'lib', 'vm_control', 'vm-sim'), '--ros-args', '-r', '__node:=sim',
+        '-r', '__ns:=/']
+
+
+# ---- the launch files: what launch_ros would do with them, against launch_spec ----
+
+class _Recorded:
+    """Stand-in for a launch / launch_ros action class: keeps its arguments."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+def _fake_launch_modules(monkeypatch) -> dict[str, type]:
+    classes = {name: type(name, (_Recorded,), {}) for name in (
+        'LaunchDescription', 'DeclareLaunchArgument', 'ExecuteProcess', 'OpaqueFunction', 'Shutdown',
+        'TimerAction', 'Node', 'ParameterValue')}
+    modules = {'launch': ['LaunchDescription'],
+               'launch.actions': ['DeclareLaunchArgument', 'ExecuteProcess', 'OpaqueFunction', 'Shutdown',
+                                  'TimerAction'],
+               'launch_ros': [], 'launch_ros.actions': ['Node'],
+               'launch_ros.parameter_descriptions': ['ParameterValue']}
+    for module_name, names in modules.items():
+        module = types.ModuleType(module_name)
+        for name in names:
+            setattr(module, name, classes[name])
+        monkeypatch.setitem(sys.modules, module_name, module)
+    return classes
+
+
+def _launch_ros_command(kw: dict, param_files: list) -> list[str]:
+    """launch_ros.actions.Node's command line (Jazzy node.py: __init__, _perform_substitutions, execute)."""
+    package, exe = kw.get('package'), kw['executable']
+    cmd = [launch_spec.resolve_executable(package, exe) if package else exe, *kw.get('arguments', [])]
+    if kw.get('ros_arguments'):
+        cmd += ['--ros-args', *kw['ros_arguments']]
+    cmd += ['--ros-args', '-r', f"__node:={kw['name']}"]
+    ns = kw.get('namespace')
+    if ns is not None:
+        ns = ns if ns.startswith('/') else '/' + ns
+        cmd += ['-r', f'__ns:={ns}']
+    for params in kw.get('parameters', []):
+        if isinstance(params, dict):          # written to a temp file keyed by the node's full name
+            value = {k: (v.args[0] if hasattr(v, 'kwargs') and v.kwargs.get('value_type') is str else v)
+                     for k, v in params.items()}
+            key = ns.rstrip('/') + '/' + kw['name'] if ns else '/**'
+            param_files.append({key: {'ros__parameters': value}})
+            cmd += ['--params-file', '<dict>']
+        else:
+            cmd += ['--params-file', str(params)]
+    for src, dst in kw.get('remappings', []):
+        cmd += ['-r', f'{src}:={dst}']
+    return cmd
+
+
+@pytest.mark.parametrize('scenario', sorted(p.stem for p in (CONFIG / 'scenarios').glob('*.yaml')))
+def test_each_scenario_has_a_launch_file_that_compiles(scenario):
+    path = LAUNCH_DIR / f'{scenario}.launch.py'
+    source = path.read_text()
+    compile(source, str(path), 'exec')
+    top_imports = [line for line in source.splitlines() if line.startswith(('import ', 'from '))]
+    assert not top_imports, f'{path.name}: imports launch machinery at module level: {top_imports}'
+
+
+@pytest.mark.parametrize('launch_file', sorted(p.name for p in LAUNCH_DIR.glob('*.launch.py')))
+def test_launch_file_nodes_match_launch_spec(launch_file, tmp_path, monkeypatch):
+    classes = _fake_launch_modules(monkeypatch)
+    launch = talker_listener(tmp_path)
+    launch['nodes'].append({'name': 'sim', 'package': 'vm_control', 'executable': 'vm-sim', 'namespace': 'arm1',
+                            'args': ['--quiet'], 'required': True, 'parameters': {'odd': "'0'"}})
+    launch['record'] = {'topics': ['base_odom']}
+    scenario = write_scenario(tmp_path, launch)
+    namespace: dict = {}
+    exec(compile((LAUNCH_DIR / launch_file).read_text(), launch_file, 'exec'), namespace)
+    description = namespace['generate_launch_description']()
+    actions = description.args[0]
+    declared = {a.args[0] for a in actions if isinstance(a, classes['DeclareLaunchArgument'])}
+    assert declared == {'scenario', 'record', 'duration'}
+    default = next(a for a in actions if a.args[0] == 'scenario').kwargs['default_value']
+    assert default == str(CONFIG.resolve() / 'scenarios' / launch_file.replace('.launch.py', '.yaml'))
+    opaque, = [a for a in actions if isinstance(a, classes['OpaqueFunction'])]
+    configurations = {'scenario': str(scenario), 'record': str(tmp_path / 'b'), 'duration': '3'}
+    context = types.SimpleNamespace(launch_configurations=configurations)
+    launched = opaque.kwargs['function'](context)
+
+    spec = launch_spec.load_launch(scenario)
+    nodes = [a.kwargs for a in launched if isinstance(a, classes['Node'])]
+    assert [n['name'] for n in nodes] == [n.name for n in spec.nodes]
+    for kwargs, node in zip(nodes, spec.nodes):
+        dict_files: list = []
+        expected = launch_spec.node_command(node, tmp_path)
+        got = _launch_ros_command(kwargs, dict_files)
+        if node.parameters:                       # the temp file: same contents, another name
+            at = expected.index('--params-file', len(expected) - 2 - 2 * len(node.remappings)) + 1
+            assert yaml.safe_load(pathlib.Path(expected[at]).read_text()) == dict_files[0]
+            expected[at] = '<dict>'
+        assert got == expected
+        assert ('on_exit' in kwargs) == node.required
+    recorder, = [a for a in launched if isinstance(a, classes['ExecuteProcess'])]
+    assert recorder.kwargs['cmd'] == launch_spec.record_command(spec, tmp_path / 'b')
+    timer, = [a for a in launched if isinstance(a, classes['TimerAction'])]
+    assert timer.kwargs['period'] == 3.0
+
+
+# ---- bad input: one line, exit 2, nothing started ----
+
+def _bad(tmp_path, change) -> pathlib.Path:
+    launch = talker_listener(tmp_path)
+    launch['record'] = {'topics': ['/vmtest/chatter']}
+    change(launch)
+    return write_scenario(tmp_path, launch)
+
+
+BAD_SCENARIOS = {
+    'unknown node key': (lambda l: l['nodes'][0].update(paramters={}), "unknown key(s) ['paramters']"),
+    'unknown executable': (lambda l: (l['nodes'][0].pop('cmd'),
+                                      l['nodes'][0].update(package='vm_control', executable='vm-nope')),
+                           "node vmtest/talker: unknown executable 'vm-nope' of package 'vm_control'"),
+    'missing params file': (lambda l: l['nodes'][0].update(params_file='nope.yaml'), 'missing params file'),
+    'remap to unknown topic': (lambda l: l['nodes'][1].update(remappings={'heard': '/vmtest/chatterr'}),
+                               "unknown topic '/vmtest/chatterr'"),
+    'remap to invalid name': (lambda l: l['nodes'][1].update(remappings={'heard': '/vm test'}),
+                              "'/vm test' is not a valid ROS name"),
+    'unknown record topic': (lambda l: l['record'].update(topics=['joint_states', '/arm1/joint_state']),
+                             "unknown topic '/arm1/joint_state'"),
+    'unknown type': (lambda l: l['topics'].update({'/vmtest/other': 'std_msgs/msg/Nope'}),
+                     "unknown type: message type 'std_msgs/msg/Nope'"),
+    'unknown placeholder': (lambda l: l['nodes'][0]['parameters'].update(x='$(scenari)'),
+                            'unknown placeholder $(scenari)'),
+    'mixed list': (lambda l: l['nodes'][0]['parameters'].update(x=[1, 'a']), "parameters.x: expected a bool"),
+    'duplicate node': (lambda l: l['nodes'].append(dict(l['nodes'][1])), "two nodes 'listener'"),
+    'both cmd and executable': (lambda l: l['nodes'][0].update(executable='x'), 'either executable'),
+}
+
+
+@pytest.mark.parametrize('case', sorted(BAD_SCENARIOS))
+def test_bad_scenario_is_one_line_exit_2(case, tmp_path, capsys):
+    change, message = BAD_SCENARIOS[case]
+    assert launcher.main([str(_bad(tmp_path, change)), '--duration', '1']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('vm-launch: error: '), err
+    assert message in err
+
+
+@pytest.mark.parametrize('sets, message', [
+    (['talker'], "--set 'talker': expected NODE.PARAM:=VALUE"),
+    (['talker.rate_hz=5'], 'expected NODE.PARAM:=VALUE'),
+    (['nobody.x:=1'], "no node 'nobody' in the launch (nodes: vmtest/talker, listener)"),
+    (['talker.x:=[1'], 'value is not YAML'),
+    (['talker.x:={a: 1}'], 'expected a bool'),
+])
+def test_bad_set_is_one_line_exit_2(sets, message, tmp_path, capsys):
+    args = [str(write_scenario(tmp_path, talker_listener(tmp_path)))]
+    for text in sets:
+        args += ['--set', text]
+    assert launcher.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and message in err, err
+
+
+def test_scenario_without_launch_section_is_refused(capsys):
+    assert launcher.main([str(CONFIG / 'scenarios' / 'exp1_dual_lwr_wool.yaml')]) == 2
+    assert 'no launch: section' in capsys.readouterr().err
+
+
+def test_set_values_follow_yaml_rules():
+    assert launch_spec.parse_set('ctrl.gains.task_kp:=20') == ('ctrl', 'gains.task_kp', 20)
+    assert launch_spec.parse_set('ctrl.priority:=strict') == ('ctrl', 'priority', 'strict')
+    assert launch_spec.parse_set('ns/ctrl.on:=true') == ('ns/ctrl', 'on', True)
+    assert launch_spec.parse_set('ctrl.w:=[1, 2.5]') == ('ctrl', 'w', [1.0, 2.5])
+    with pytest.raises(ConfigError):
+        launch_spec.parse_set('ctrl.bad-name:=1')
+
+
+# ---- real processes ----
+
+def test_nodes_get_name_namespace_params_remaps_and_set_overrides(tmp_path):
+    """The listener exits by itself after 5 messages and is required: the launch then ends, status 0."""
+    launch = talker_listener(tmp_path, exit_after_heard=5)
+    launch['nodes'][1]['required'] = True
+    scenario = write_scenario(tmp_path, launch)
+    done = run_launch([scenario, '--set', 'talker.rate_hz:=50', '--set', 'listener.extra:=on', '--duration', '60'])
+    out = done.stdout
+    assert done.returncode == 0, out
+    talker = lines_of(out, '[vmtest/talker] ')
+    listener = lines_of(out, '[listener] ')
+    assert 'NODE /vmtest/talker' in talker and 'NODE /listener' in listener
+    for fact in ('PARAM from_file=7', "PARAM via_p='hello'", 'PARAM rate_hz=50', 'PARAM nested.gains=[1.0, 2.5]',
+                 f'PARAM scenario_file={str(scenario.resolve())!r}', 'PUB /vmtest/chatter'):
+        assert fact in talker, (fact, out)
+    assert 'PARAM extra=True' in listener and 'SUB /vmtest/chatter' in listener
+    assert any(line.startswith('HEARD n=3 data=tick') for line in listener), out
+    assert 'EXIT heard enough' in listener and 'EXIT clean' in talker
+    log = lines_of(out, '[vm-launch] ')
+    assert 'stopping: required listener exited' in log
+    assert any(line.startswith('vmtest/talker: pid ') and 'exit code 0' in line and 'stopped by SIGINT' in line
+               for line in log), log
+    assert any(line.startswith('listener: pid ') and 'exited by itself' in line for line in log), log
+    for line in out.splitlines():         # every line is a child's, prefixed, or the launcher's
+        assert line.startswith(('[vmtest/talker] ', '[listener] ', '[vm-launch] ', '[vm_msgs_py] ')), line
+
+
+def test_duration_stops_everything_with_status_0(tmp_path):
+    scenario = write_scenario(tmp_path, {'nodes': [{'name': 'idle', 'cmd': DUMMY}]})
+    done = run_launch([scenario, '--duration', '3'])
+    assert done.returncode == 0, done.stdout
+    log = lines_of(done.stdout, '[vm-launch] ')
+    assert 'stopping: --duration 3 s elapsed' in log
+    assert any(line.startswith('idle: pid') and 'stopped by SIGINT' in line for line in log), log
+
+
+def test_crash_is_reported_and_stubborn_nodes_get_sigterm_then_sigkill(tmp_path):
+    launch = {'nodes': [
+        {'name': 'no_int', 'cmd': STUBBORN, 'args': ['--ignore', 'SIGINT']},
+        {'name': 'no_term', 'cmd': STUBBORN, 'args': ['--ignore', 'SIGINT,SIGTERM']},
+        {'name': 'crasher', 'cmd': DUMMY, 'parameters': {'crash_after_s': 1.5, 'exit_code': 3}, 'required': True},
+    ]}
+    done = run_launch([write_scenario(tmp_path, launch), '--sigterm-timeout', '1', '--sigkill-timeout', '1'])
+    out = done.stdout
+    assert done.returncode == 1, out
+    log = lines_of(out, '[vm-launch] ')
+    died = [line for line in log if line.startswith('ERROR: crasher (pid ')]
+    assert died and 'died: exit code 3 after' in died[0], out
+    assert '  [crasher] about to fail, line 2' in log and '  [crasher] CRASH exit_code=3' in log
+    assert 'stopping: required crasher exited' in log
+    assert 'no_term, no_int: still running 1 s after SIGINT, sending SIGTERM' in log
+    assert 'no_term: still running 1 s after SIGTERM, sending SIGKILL' in log
+    assert any(line.startswith('no_int: pid') and 'exit code -15 (SIGTERM)' in line and 'needed SIGTERM' in line
+               for line in log), log
+    assert any(line.startswith('no_term: pid') and 'exit code -9 (SIGKILL)' in line and 'needed SIGKILL' in line
+               for line in log), log
+    assert 'GOT SIGINT' in lines_of(out, '[no_int] ') and 'GOT SIGTERM' in lines_of(out, '[no_term] ')
+    assert log[-1] == 'FAILED: not every process ended with exit code 0'
+
+
+def test_sigint_to_the_launcher_reaches_every_child(tmp_path):
+    scenario = write_scenario(tmp_path, talker_listener(tmp_path))
+    proc = subprocess.Popen([*vm_launch_command(), str(scenario)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    seen: list[str] = []
+    reader = threading.Thread(target=lambda: seen.extend(line.rstrip('\n') for line in proc.stdout), daemon=True)
+    reader.start()
+    try:
+        wait_for(lambda: {'[vmtest/talker] NODE /vmtest/talker', '[listener] NODE /listener'} <= set(seen),
+                 60.0, description='both nodes to start')
+        proc.send_signal(signal.SIGINT)                   # to the launcher only: children have their own groups
+        assert proc.wait(timeout=60) == 0, '\n'.join(seen)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    reader.join(timeout=10)
+    out = '\n'.join(seen)
+    assert '[vm-launch] stopping: SIGINT received' in seen, out
+    assert '[vmtest/talker] EXIT clean' in seen and '[listener] EXIT clean' in seen, out
+    pids = [int(line.split('pid ')[1].split(',')[0]) for line in seen
+            if line.startswith(('[vm-launch] vmtest/talker: pid', '[vm-launch] listener: pid'))]
+    assert len(pids) == 2, out
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
