@@ -14,19 +14,18 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from vm_control.controller_setup import ControllerSetup, declare_and_build
+from vm_control.errors import VmError
 from vm_control.supervisor import SafetySupervisor
 from vm_msgs_py.conversions import (arrays_to_joint_state, float64_array_to_msg, joint_state_to_arrays,
                                     matrix_to_pose_stamped, odometry_to_matrix_twist)
-from vm_msgs_py.env import ensure_localhost_discovery
+from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.topics import qos_profile, topic_name, topic_spec
 
@@ -94,12 +93,16 @@ class ControllerNode(Node):
         return callback
 
     def _status_cb(self, key: str):
+        """The bridge's ``command_mode`` ('true' while the KRC is in CMD with drives on), else ``state``."""
         def callback(msg: DiagnosticArray) -> None:
             for status in msg.status:
-                for kv in status.values:
-                    if kv.key.lower() == 'state':
-                        self.supervisor.command_mode(key, kv.value.strip().upper() in _COMMAND_STATES)
-                        return
+                values = {kv.key.lower(): kv.value.strip() for kv in status.values}
+                if 'command_mode' in values:
+                    self.supervisor.command_mode(key, values['command_mode'].lower() == 'true')
+                    return
+                if 'state' in values:
+                    self.supervisor.command_mode(key, values['state'].upper() in _COMMAND_STATES)
+                    return
         return callback
 
     def _odom_cb(self, msg: Odometry) -> None:
@@ -185,26 +188,7 @@ def _pose_stamped():
 
 
 def main(args: list[str] | None = None) -> int:
-    ensure_localhost_discovery()
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = ControllerNode()
-        from rclpy.experimental.events_executor import EventsExecutor
-        executor = EventsExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:  # a bad parameter or scenario: one clear line, non-zero exit
-        print(f'vm-controller: error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(ControllerNode, 'vm_controller', (VmError, VmMsgsError), args)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,109 @@
+"""Node ``base_mock``: the Nomad XR4000 mock (vm_fri_mock.base_mock.BaseMock) behind ROS 2.
+
+    vm-base-mock --ros-args -p mode:=circle -p circle.radius:=0.1 -p circle.period_s:=20.0
+
+Publishes nav_msgs/Odometry on ``/base/odom`` at ``rate_hz`` (100 Hz): frame_id ``odom``,
+child_frame_id ``base_link``, pose in odom, twist in base_link (as nav_msgs requires); covariance
+diagonals from the noise settings. In mode ``cmd_vel`` it follows geometry_msgs/Twist on
+``/base/cmd_vel`` (linear.x, linear.y, angular.z in the base frame). Names, types, QoS from
+vm_msgs_py.topics. Time: the node's clock, t = 0 at the first tick.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.node import Node
+from vm_control.errors import ConfigError
+from vm_control.trajectories import BaseCircle
+from vm_msgs_py.conversions import se3_twist_to_odometry
+from vm_msgs_py.node_runner import run_node
+from vm_msgs_py.topics import msg_class, qos_profile, topic_spec
+
+from vm_fri_mock.base_mock import BaseConfigError, BaseLimits, BaseMock, OdomNoise
+
+
+def _planar(x: float, y: float, theta: float) -> np.ndarray:
+    """T_odom_base (4x4) of a planar pose."""
+    T = np.eye(4)
+    c, s = math.cos(theta), math.sin(theta)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[0, 3], T[1, 3] = x, y
+    return T
+
+
+class BaseMockNode(Node):
+    """Raises rclpy ParameterException subclasses naming a bad parameter."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('base_mock', **kwargs)
+        p = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
+        rate_hz = p('rate_hz', 100.0)
+        self.frame_id, self.child_frame_id = p('frame_id', 'odom'), p('child_frame_id', 'base_link')
+        circle_args = dict(radius=p('circle.radius', 0.1), period_s=p('circle.period_s', 30.0),
+                           center_direction=p('circle.center_direction', math.pi / 2.0),
+                           heading=p('circle.heading', 'fixed'), ramp_s=p('circle.ramp_s', 2.0))
+        try:
+            circle = BaseCircle(**circle_args)
+        except ConfigError as err:
+            raise InvalidParameterValueException('circle.*', circle_args, str(err)) from None
+        try:
+            self.noise = OdomNoise(p('noise.position', 0.0), p('noise.heading', 0.0),
+                                   p('noise.linear_velocity', 0.0), p('noise.angular_velocity', 0.0),
+                                   p('noise.seed', 0))
+            limits = BaseLimits(p('limits.linear_velocity', 1.0), p('limits.angular_velocity', 1.0),
+                                p('limits.linear_acceleration', 1.0), p('limits.angular_acceleration', 2.0))
+            self.base = BaseMock(p('mode', 'circle'), (p('start.x', 0.0), p('start.y', 0.0), p('start.theta', 0.0)),
+                                 circle, limits, p('cmd_vel.timeout_s', 0.5), self.noise)
+        except BaseConfigError as err:
+            raise InvalidParameterValueException(err.name, err.value, err.reason) from None
+        if not 0.0 < rate_hz <= 1000.0:
+            raise InvalidParameterValueException('rate_hz', rate_hz, 'expected 0 < rate <= 1000 [Hz]')
+        if self.base.mode == 'circle' and self.base.circle_peak[0] > limits.linear_velocity:
+            self.get_logger().warning(f'the circle needs {self.base.circle_peak[0]:.3f} m/s, more than '
+                                      f'limits.linear_velocity {limits.linear_velocity} (not applied to circles)')
+        spec = topic_spec('base_odom')
+        self.pub = self.create_publisher(msg_class(spec.msg_type), spec.pattern, qos_profile(spec.qos_kind))
+        if self.base.mode == 'cmd_vel':
+            spec = topic_spec('base_cmd_vel')
+            self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_cmd_vel,
+                                     qos_profile(spec.qos_kind))
+        self.t0_ns = None
+        self.create_timer(1.0 / rate_hz, self._tick)
+        self.get_logger().info(f'base mock: mode {self.base.mode}, {rate_hz:g} Hz on {topic_spec("base_odom").pattern}')
+
+    def _now_s(self) -> tuple[int, float]:
+        now_ns = self.get_clock().now().nanoseconds
+        if self.t0_ns is None:
+            self.t0_ns = now_ns
+        return now_ns, (now_ns - self.t0_ns) * 1e-9
+
+    def _on_cmd_vel(self, msg) -> None:
+        try:
+            self.base.command((msg.linear.x, msg.linear.y, msg.angular.z), self._now_s()[1])
+        except BaseConfigError as err:
+            self.get_logger().warning(str(err), throttle_duration_sec=1.0)
+
+    def _tick(self) -> None:
+        now_ns, t_s = self._now_s()
+        state = self.base.step(t_s)
+        (x, y, theta), (vx, vy, wz) = state.reported_pose, state.reported_twist_base
+        msg = se3_twist_to_odometry(_planar(x, y, theta), (vx, vy, 0.0, 0.0, 0.0, wz), self.frame_id,
+                                    self.child_frame_id, now_ns)
+        n = self.noise
+        for cov, (lin, ang) in ((msg.pose.covariance, (n.position, n.heading)),
+                                (msg.twist.covariance, (n.linear_velocity, n.angular_velocity))):
+            cov[0] = cov[7] = lin ** 2
+            cov[35] = ang ** 2
+        self.pub.publish(msg)
+
+
+def main(args=None) -> int:
+    return run_node(BaseMockNode, 'base_mock', (), args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,17 @@
+"""The FRI bridge without ROS: the UDP remote loop, the command guard and the compliance policy.
+
+* :mod:`~vm_fri_mock.bridge.remote` -- :class:`FriRemote`, the receive/answer thread of one arm.
+* :mod:`~vm_fri_mock.bridge.command_guard` -- :class:`CommandGuard`, velocity -> safe position.
+* :mod:`~vm_fri_mock.bridge.compliance` -- :class:`CompliancePolicy`, experiment 1's stiffness drop/ramp.
+
+The ROS node (vm_fri_mock.fri_bridge_node) only converts and publishes.
+"""
+
+from vm_fri_mock.bridge.command_guard import CommandGuard, check_velocity, robot_limits
+from vm_fri_mock.bridge.compliance import CompliancePolicy
+from vm_fri_mock.bridge.errors import BridgeConfigError, BridgeError, CommandRejectedError
+from vm_fri_mock.bridge.remote import Cycle, FriRemote, KrlHandshake, RemoteConfig, RemoteStatus
+
+__all__ = ['BridgeConfigError', 'BridgeError', 'CommandGuard', 'CommandRejectedError', 'CompliancePolicy',
+           'Cycle', 'FriRemote', 'KrlHandshake', 'RemoteConfig', 'RemoteStatus', 'check_velocity',
+           'robot_limits']

@@ -1,0 +1,534 @@
+"""The FRI 1.x remote side: one UDP socket, one thread, every measurement answered at once.
+
+:class:`FriRemote` binds ``bind_host:port`` (default 127.0.0.1:49938) and runs its own thread:
+blocking ``recvmsg`` with a timeout -> source check -> ``decode_msr`` -> answer -> ``encode_cmd``
+-> ``sendto`` the measurement's source address -> ``on_cycle`` hook (the node publishes from it).
+It never waits on anything but the socket. Answer latency (status) = kernel arrival time of the
+measurement (SO_TIMESTAMPNS) -> answer sent, so waits for the CPU or the GIL are included; a
+process that also runs other Python threads should lower ``sys.setswitchinterval`` (the bridge
+node sets 0.2 ms; with the default 5 ms a busy Python thread delays most answers beyond 2 ms).
+The only state shared with the outside is
+
+* the newest velocity command, one immutable ``(dq, stamp)`` tuple swapped by reference (atomic in
+  CPython) by :meth:`FriRemote.submit_velocity` / :meth:`FriRemote.hold`, read once per cycle;
+* ``auto_command`` (a bool) and counters, each written by one thread only;
+
+so no lock sits on the answer path. Datagrams from anyone but ``krc_host`` (and ``krc_port`` if
+non-zero) are dropped and counted (``foreign``); datagrams that do not decode are dropped and
+counted (``malformed``), never answered.
+
+The answer (FRI rules of shared/fri/FRI_LAYOUT.md):
+
+* head: ``send_seq_count`` = own counter + 1, ``refl_seq_count`` = the measurement's send_seq_count;
+* monitor mode, OFF, or drives off: ``cmd.jnt_pos = msr.cmd_jnt_pos + msr.cmd_jnt_pos_fri_offset``
+  (the mirror), and the :class:`~vm_fri_mock.bridge.command_guard.CommandGuard` is synced to it,
+  so the first command-mode cycle starts where the KRC stands (no jump at MON -> CMD);
+* command mode: the guard integrates the newest velocity command with
+  ``msr.intf.desired_cmd_sample_time`` (watchdog, clamps, <= dq_max * dt per cycle);
+* flags JNTPOS|JNTSTIFF|JNTDAMP|JNTTRQ (0x35) for joint impedance, JNTPOS alone when the KRC
+  reports FRI_CTRL_POSITION; latched while in command mode (flags may change only in MON);
+  stiffness from the :class:`~vm_fri_mock.bridge.compliance.CompliancePolicy` (or nominal),
+  damping from the config, add_jnt_trq 0.
+
+KRL handshake (how the remote asks the KRL program to switch modes): ``cmd.krl.int_data[index]``
+(KRL ``$FRI_FRM_INT[index + 1]``) carries ``command_value`` (default 1) while the remote wants
+command mode -- ``auto_command`` on and quality >= ``min_command_quality`` (OK), or already in
+command mode with quality >= BAD -- else ``monitor_value`` (default 0). Every other user value
+is 0. A request not granted within ``request_timeout_s`` (2 s), and a drop out of CMD the remote
+did not ask for, are followed by ``monitor_value`` for ``rearm_s`` (0.1 s) before the next request:
+that acknowledges a latched refusal/drop (the KRC mock's rule: it waits for one 0) and gives KRL a
+fresh edge. KRL's reply ``msr.krl.int_data`` (``$FRI_TO_INT[]``; the mock puts the FRI state in
+[0] and the reason of its last refusal/drop in [1]) is reported in fri_status (``krl_ack``,
+``krl_int_data``); the mode itself is read from ``msr.intf.state`` only. This is the convention
+the KRC mock implements (vm_fri_mock/krc/state_machine.py). A KRL program that follows it::
+
+    DECL INT ret
+    ret = friOpen(2)                         ; 2 ms cycle, FRI state MON
+    WAIT FOR $FRI_QUAL >= #OK                ; the remote answers, link quality good
+    $STIFFNESS.STRATEGY = 20                 ; joint impedance (FRI_CTRL_JNT_IMP), set in MON
+    $STIFFNESS.COMMIT = TRUE
+    LOOP
+      IF ($FRI_STATE == #MON) AND ($FRI_FRM_INT[1] == 1) AND ($FRI_QUAL >= #OK) THEN
+        ret = friStart(1.0)                  ; -> CMD, the remote now moves the arm
+      ENDIF
+      IF ($FRI_STATE == #CMD) AND ($FRI_FRM_INT[1] == 0) THEN
+        ret = friStop()                      ; -> MON, the arm holds
+      ENDIF
+      $FRI_TO_INT[1] = $FRI_STATE            ; echo the mode (shown as krl_ack)
+      WAIT SEC 0.012
+    ENDLOOP
+
+No ROS in here: sockets, numpy and the codec; tests drive it with a fake KRC and sockets alone.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from vm_fri_mock.bridge.command_guard import CommandGuard, _vector, check_velocity
+from vm_fri_mock.bridge.compliance import CompliancePolicy
+from vm_fri_mock.bridge.errors import BridgeConfigError, CommandRejectedError
+from vm_fri_mock.errors import FriCodecError
+from vm_fri_mock.fri import (DEFAULT_PORT, FRI_USER_SIZE, JNT_IMP_FLAGS, JNT_POS_FLAGS, LBR_MNJ, MSR_SIZE,
+                             CmdDatagram, FriControl, FriQuality, FriState, MsrDatagram, decode_msr, encode_cmd,
+                             next_seq)
+
+__all__ = ['Cycle', 'FriRemote', 'KrlHandshake', 'RemoteConfig', 'RemoteStatus']
+
+_RING = 1024            # samples kept for latency / rate statistics
+_MAX_DT_S = 0.1         # FRI cycles are 1..100 ms; anything else is not a cycle time
+_MAX_SEQ_GAP = 50       # measurements lost before the velocity estimate restarts
+_SO_TIMESTAMPNS = getattr(socket, 'SO_TIMESTAMPNS', 35)   # Linux; the socket module does not name it
+_TIMESPEC = struct.Struct('@qq')                          # struct timespec on 64-bit Linux
+_ANCILLARY_SIZE = socket.CMSG_SPACE(_TIMESPEC.size)
+
+
+@dataclass(frozen=True)
+class KrlHandshake:
+    """How the remote asks KRL for command / monitor mode through ``cmd.krl.int_data``.
+
+    ``index`` 0 is KRL's ``$FRI_FRM_INT[1]``. Values are i32. A request not granted within
+    ``request_timeout_s``, and a drop out of command mode that the remote did not ask for, make
+    the remote send ``monitor_value`` for ``rearm_s`` before asking again: that acknowledges a
+    latched refusal or drop (the KRC mock's convention) and gives KRL a clean edge to act on.
+    """
+
+    index: int = 0
+    command_value: int = 1
+    monitor_value: int = 0
+    request_timeout_s: float = 2.0    # [s]
+    rearm_s: float = 0.1              # [s]
+
+    def __post_init__(self) -> None:
+        for name in ('request_timeout_s', 'rearm_s'):
+            if not 0.0 < getattr(self, name) < math.inf:
+                raise BridgeConfigError(f'krl.{name}', getattr(self, name), 'expected a finite time > 0 [s]')
+        if not 0 <= self.index < FRI_USER_SIZE:
+            raise BridgeConfigError('krl.index', self.index, f'expected 0..{FRI_USER_SIZE - 1}')
+        for name in ('command_value', 'monitor_value'):
+            if not -2**31 <= getattr(self, name) < 2**31:
+                raise BridgeConfigError(f'krl.{name}', getattr(self, name), 'expected an int32')
+        if self.command_value == self.monitor_value:
+            raise BridgeConfigError('krl.command_value', self.command_value, 'must differ from krl.monitor_value')
+
+
+@dataclass(frozen=True)
+class RemoteConfig:
+    """Where to listen, whom to answer, what to command. Names match the bridge node's ROS parameters."""
+
+    bind_host: str = '127.0.0.1'          # local address of the remote's socket
+    port: int = DEFAULT_PORT              # remote UDP port (0: any free port, see FriRemote.port)
+    krc_host: str = '127.0.0.1'           # only measurements from this address are accepted
+    krc_port: int = 0                     # ... and from this source port (0: any)
+    jnt_stiffness: tuple = (1000.0,) * LBR_MNJ    # [Nm/rad] nominal
+    jnt_damping: tuple = (0.7,) * LBR_MNJ         # [1] normalised damping
+    auto_command: bool = True             # ask KRL for command mode when the quality allows
+    min_command_quality: FriQuality = FriQuality.OK
+    handshake: KrlHandshake = field(default_factory=KrlHandshake)
+    velocity_cutoff_hz: float = 0.0       # low-pass of the measured velocity [Hz]; 0: raw finite difference
+    recv_timeout_s: float = 0.1           # how often the thread looks at its stop flag [s]
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.port <= 65535:
+            raise BridgeConfigError('port', self.port, 'expected a UDP port 0..65535')
+        if not 0 <= self.krc_port <= 65535:
+            raise BridgeConfigError('krc_port', self.krc_port, 'expected a UDP port 0..65535 (0: any)')
+        for name in ('jnt_stiffness', 'jnt_damping'):
+            v = _vector(name, getattr(self, name), LBR_MNJ)
+            if not (v >= 0.0).all():
+                raise BridgeConfigError(name, getattr(self, name), 'expected values >= 0')
+        if not 0.0 <= self.velocity_cutoff_hz < math.inf:
+            raise BridgeConfigError('velocity_cutoff_hz', self.velocity_cutoff_hz, 'expected >= 0 [Hz]')
+        if not 0.0 < self.recv_timeout_s <= 1.0:
+            raise BridgeConfigError('recv_timeout_s', self.recv_timeout_s, 'expected 0 < t <= 1 [s]')
+        try:
+            FriQuality(self.min_command_quality)
+        except ValueError:
+            raise BridgeConfigError('min_command_quality', self.min_command_quality,
+                                    f'expected one of {[q.name for q in FriQuality]}') from None
+
+
+@dataclass(slots=True)
+class Cycle:
+    """One answered measurement, handed to ``on_cycle`` in the FRI thread (do not keep ``msr`` mutable refs)."""
+
+    msr: MsrDatagram
+    stamp_ns: int                 # receive time by the remote's clock_ns [ns]
+    q_cmd: np.ndarray             # commanded joint position sent [rad]
+    stiffness: np.ndarray         # commanded joint stiffness sent [Nm/rad]
+    dq_msr: Optional[np.ndarray]  # measured joint velocity [rad/s]; None until two measurements
+    command_mode: bool            # the KRC is in CMD and the remote commands (not mirroring)
+    changed: bool                 # state, quality, control or command request changed this cycle
+
+
+@dataclass(frozen=True)
+class RemoteStatus:
+    """A snapshot of the link for diagnostics; values of the last measurement unless said otherwise."""
+
+    state: Optional[FriState]
+    quality: Optional[FriQuality]
+    control: Optional[FriControl]
+    command_mode: bool
+    requesting_command: bool
+    krl_ack: Optional[int]
+    krl_int_data: Optional[tuple]
+    krl_bool_data: Optional[int]
+    command_drops: int
+    request_retries: int
+    seq: Optional[int]
+    msr_sample_time_s: Optional[float]
+    cmd_sample_time_s: Optional[float]
+    krc_answer_rate: Optional[float]
+    krc_latency_s: Optional[float]
+    krc_jitter_s: Optional[float]
+    krc_miss_rate: Optional[float]
+    krc_miss_counter: Optional[int]
+    power: Optional[int]
+    error: Optional[int]
+    warning: Optional[int]
+    last_measurement_age_s: Optional[float]
+    answer_rate_hz: Optional[float]
+    answer_latency_median_us: Optional[float]
+    answer_latency_p99_us: Optional[float]
+    measurements: int
+    answers: int
+    malformed: int
+    foreign: int
+    socket_errors: int
+    callback_errors: int
+    rejected_commands: int
+    bad_cycle_time: int
+    watchdog_holding: bool
+    watchdog_cycles: int
+    watchdog_trips: int
+    velocity_clamped_cycles: int
+    position_clamped_cycles: int
+    stiffness: tuple
+    compliant: bool
+    compliance_drops: int
+    max_tracking_error_rad: Optional[float]
+    last_error: str
+
+
+class FriRemote:
+    """The remote side of one FRI link (one arm).
+
+    Args:
+        config: sockets, handshake and impedance values.
+        guard: integrates and clamps the velocity command (its n must be 7).
+        compliance: stiffness policy; None commands ``config.jnt_stiffness`` always.
+        on_cycle: called in the FRI thread after each answer is sent; exceptions are counted.
+        clock_ns: stamp source for :class:`Cycle` [ns] (the node passes its ROS clock).
+
+    Raises:
+        BridgeConfigError for an unresolvable host; OSError if the port cannot be bound.
+    """
+
+    def __init__(self, config: RemoteConfig, guard: CommandGuard, compliance: Optional[CompliancePolicy] = None,
+                 on_cycle: Optional[Callable[[Cycle], None]] = None,
+                 clock_ns: Callable[[], int] = time.time_ns) -> None:
+        if guard.n != LBR_MNJ:
+            raise BridgeConfigError('limits', guard.n, f'the guard must have {LBR_MNJ} joints')
+        self.config = config
+        self.guard = guard
+        self.compliance = compliance
+        self.on_cycle = on_cycle
+        self.clock_ns = clock_ns
+        self.auto_command = bool(config.auto_command)
+        try:
+            self._krc_ip = socket.gethostbyname(config.krc_host)
+        except OSError as err:
+            raise BridgeConfigError('krc_host', config.krc_host, f'cannot resolve ({err})') from None
+        self._stiffness = _vector('jnt_stiffness', config.jnt_stiffness, LBR_MNJ)
+        self._cmd = CmdDatagram()
+        self._cmd.cmd.jnt_damping = _vector('jnt_damping', config.jnt_damping, LBR_MNJ)
+        self._cmd.cmd.cmd_flags = JNT_IMP_FLAGS
+        self._zero_ints = np.zeros(FRI_USER_SIZE, np.int32)
+        self._command: Optional[tuple[np.ndarray, int]] = None   # (dq [rad/s], monotonic ns)
+        self._last: Optional[MsrDatagram] = None
+        self._last_mono_ns = 0
+        self._requesting = False
+        self._request_since_ns: Optional[int] = None
+        self._withdraw_until_ns = 0
+        self._prev_state: Optional[FriState] = None
+        self.command_drops = 0           # CMD left without the remote asking (forced by the KRC)
+        self.request_retries = 0         # requests withdrawn and repeated after request_timeout_s
+        self._key: tuple = ()
+        self._dq_msr: Optional[np.ndarray] = None
+        self._q_prev: Optional[np.ndarray] = None
+        self._seq_prev = 0
+        self._latency_ns = np.zeros(_RING)
+        self._recv_mono_ns = np.zeros(_RING)
+        self._ring_i = 0
+        self.measurements = self.answers = self.malformed = self.foreign = 0
+        self.socket_errors = self.callback_errors = self.bad_cycle_time = 0
+        self.rejected_commands = 0       # written by the submitting thread only
+        self.last_error = ''
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.bind((config.bind_host, config.port))
+        except OSError:
+            self._sock.close()
+            raise
+        self._sock.settimeout(config.recv_timeout_s)
+        try:   # kernel receive timestamps (Linux) for an honest answer latency
+            self._sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+            self._kernel_stamps = sys.platform.startswith('linux')
+        except OSError:
+            self._kernel_stamps = False
+
+    # ---- lifecycle ----
+
+    @property
+    def port(self) -> int:
+        """The UDP port actually bound (useful with ``port=0``)."""
+        return self._sock.getsockname()[1]
+
+    def start(self) -> FriRemote:
+        """Start the receive/answer thread (once)."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name=f'fri-remote-{self.port}', daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop the thread and close the socket; idempotent."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout_s)
+        self._sock.close()
+
+    def __enter__(self) -> FriRemote:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # ---- the command side (any thread) ----
+
+    def submit_velocity(self, values: object, stamp_ns: Optional[int] = None) -> None:
+        """Make ``values`` (7 joint velocities [rad/s]) the newest command, received at ``stamp_ns``.
+
+        ``stamp_ns`` is time.monotonic_ns() (now when None): the watchdog measures the age with it.
+
+        Raises:
+            CommandRejectedError (wrong length, not numbers, NaN/inf): the command is dropped, the
+            previous one too -- the arm holds position until a valid command arrives.
+        """
+        try:
+            dq = check_velocity(values, LBR_MNJ)
+        except CommandRejectedError as err:
+            self.reject(err)
+            raise
+        self._command = (dq, time.monotonic_ns() if stamp_ns is None else stamp_ns)
+
+    def reject(self, error: Exception) -> None:
+        """Count a command the caller refused (e.g. a bad message layout) and hold, as for a rejected one."""
+        self._command = None
+        self.rejected_commands += 1
+        self.last_error = str(error)
+
+    def hold(self) -> None:
+        """Drop the current command: zero velocity from the next cycle on."""
+        self._command = None
+
+    # ---- the FRI thread ----
+
+    def _run(self) -> None:
+        sock, stop = self._sock, self._stop
+        krc_ip, krc_port = self._krc_ip, self.config.krc_port
+        stamped = self._kernel_stamps
+        wall_ns, unpack = time.time_ns, _TIMESPEC.unpack
+        while not stop.is_set():
+            try:
+                # longer datagrams arrive truncated to 917 bytes: refused by decode_msr like any wrong length
+                buf, ancillary, _, addr = sock.recvmsg(MSR_SIZE + 1, _ANCILLARY_SIZE)
+            except TimeoutError:
+                continue
+            except OSError as err:
+                if stop.is_set():
+                    break
+                self.socket_errors += 1
+                self.last_error = f'recvmsg: {err}'
+                time.sleep(0.01)
+                continue
+            # arrival time by the kernel, so the latency includes any wait for the CPU or the GIL
+            if stamped and ancillary:
+                sec, nsec = unpack(ancillary[0][2][:_TIMESPEC.size])
+                arrival_ns = sec * 1_000_000_000 + nsec
+            else:
+                arrival_ns = wall_ns()
+            if addr[0] != krc_ip or (krc_port and addr[1] != krc_port):
+                self.foreign += 1
+                continue
+            try:
+                msr = decode_msr(buf)
+            except FriCodecError as err:
+                self.malformed += 1
+                self.last_error = f'malformed measurement from {addr[0]}:{addr[1]}: {err}'
+                continue
+            self.measurements += 1
+            mono_ns = time.monotonic_ns()
+            cycle = self._answer(msr, mono_ns)
+            try:
+                sock.sendto(encode_cmd(self._cmd), addr)
+            except (OSError, FriCodecError) as err:
+                self.socket_errors += 1
+                self.last_error = f'answer to {addr[0]}:{addr[1]}: {err}'
+                continue
+            self.answers += 1
+            i = self._ring_i % _RING
+            self._latency_ns[i] = wall_ns() - arrival_ns
+            self._recv_mono_ns[i] = mono_ns
+            self._ring_i += 1
+            if self.on_cycle is not None:
+                try:
+                    self.on_cycle(cycle)
+                except Exception as err:   # noqa: BLE001 -- a publishing failure must not stop the answers
+                    self.callback_errors += 1
+                    self.last_error = f'on_cycle: {type(err).__name__}: {err}'
+
+    def _answer(self, msr: MsrDatagram, mono_ns: int) -> Cycle:
+        """Fill self._cmd for ``msr``; return what the hook gets."""
+        intf, data, cmd = msr.intf, msr.data, self._cmd
+        state, quality, control = intf.state, intf.quality, msr.robot.control
+        command_mode = state == FriState.CMD and msr.robot.power != 0
+        mirror = data.cmd_jnt_pos + data.cmd_jnt_pos_fri_offset
+        dt = intf.desired_cmd_sample_time
+        if not 0.0 < dt <= _MAX_DT_S:
+            dt = intf.desired_msr_sample_time if 0.0 < intf.desired_msr_sample_time <= _MAX_DT_S else 0.0
+            self.bad_cycle_time += 1
+        guard = self.guard
+        if not command_mode:
+            q_cmd = guard.sync(mirror)
+            if state != FriState.CMD:   # flags may change in monitor mode only
+                cmd.cmd.cmd_flags = JNT_POS_FLAGS if control == FriControl.POSITION else JNT_IMP_FLAGS
+        else:
+            if guard.q is None:         # started while the KRC is already commanding: take over in place
+                guard.sync(mirror)
+            command = self._command
+            if command is None:
+                q_cmd = guard.step(None, 0.0, dt)
+            else:
+                q_cmd = guard.step(command[0], (mono_ns - command[1]) * 1e-9, dt)
+        if self.compliance is not None:
+            stiffness = self.compliance(data.est_ext_jnt_trq, intf.desired_msr_sample_time)
+        else:
+            stiffness = self._stiffness
+        requesting = self._request(state, quality, mono_ns)
+        hs = self.config.handshake
+        ints = self._zero_ints.copy()
+        ints[hs.index] = hs.command_value if requesting else hs.monitor_value
+        head = cmd.head
+        head.send_seq_count = next_seq(head.send_seq_count)
+        head.refl_seq_count = msr.head.send_seq_count
+        cmd.krl.int_data = ints
+        cmd.cmd.jnt_pos = q_cmd
+        cmd.cmd.jnt_stiffness = stiffness
+        key = (state, quality, control, requesting, command_mode)
+        changed = key != self._key
+        self._key = key
+        self._requesting = requesting
+        self._last = msr
+        self._last_mono_ns = mono_ns
+        return Cycle(msr, self.clock_ns(), q_cmd, stiffness, self._velocity(msr), command_mode, changed)
+
+    def _request(self, state: FriState, quality: FriQuality, mono_ns: int) -> bool:
+        """Whether to ask KRL for command mode this cycle (see KrlHandshake for the retry rule)."""
+        hs = self.config.handshake
+        if self._prev_state == FriState.CMD and state != FriState.CMD and self._requesting:
+            self.command_drops += 1
+            self._withdraw_until_ns = mono_ns + int(hs.rearm_s * 1e9)
+        self._prev_state = state
+        want = self.auto_command and (
+            quality >= self.config.min_command_quality or (state == FriState.CMD and quality >= FriQuality.BAD))
+        requesting = want and mono_ns >= self._withdraw_until_ns
+        if requesting and state != FriState.CMD:
+            if self._request_since_ns is None:
+                self._request_since_ns = mono_ns
+            elif mono_ns - self._request_since_ns > hs.request_timeout_s * 1e9:
+                self.request_retries += 1
+                self._withdraw_until_ns = mono_ns + int(hs.rearm_s * 1e9)
+                self._request_since_ns = None
+                requesting = False
+        else:
+            self._request_since_ns = None
+        return requesting
+
+    def _velocity(self, msr: MsrDatagram) -> Optional[np.ndarray]:
+        """Finite difference of msr_jnt_pos over (seq gap x msr sample time), optionally low-passed."""
+        q, seq = msr.data.msr_jnt_pos, msr.head.send_seq_count
+        q_prev, gap = self._q_prev, (seq - self._seq_prev) & 0xFFFF
+        self._q_prev, self._seq_prev = q, seq
+        T = msr.intf.desired_msr_sample_time
+        if q_prev is None or not 0 < gap <= _MAX_SEQ_GAP or not 0.0 < T <= _MAX_DT_S:
+            self._dq_msr = None
+            return None
+        dt = gap * T
+        dq = (q - q_prev) / dt
+        fc = self.config.velocity_cutoff_hz
+        if fc > 0.0 and self._dq_msr is not None:
+            alpha = dt / (dt + 1.0 / (2.0 * math.pi * fc))
+            dq = self._dq_msr + alpha * (dq - self._dq_msr)
+        self._dq_msr = dq
+        return dq
+
+    # ---- diagnostics (any thread) ----
+
+    def status(self) -> RemoteStatus:
+        """A snapshot of state, link statistics and counters (lock-free; counters may be one cycle apart)."""
+        msr, n = self._last, min(self._ring_i, _RING)
+        lat = np.sort(self._latency_ns[:n]) * 1e-3 if n else None
+        rate = None
+        if n >= 2:
+            t = self._recv_mono_ns[:n]
+            span = (t.max() - t.min()) * 1e-9
+            rate = (n - 1) / span if span > 0.0 else None
+        guard, comp = self.guard, self.compliance
+        intf = msr.intf if msr is not None else None
+        tracking = None
+        if msr is not None and guard.q is not None:
+            tracking = float(np.max(np.abs(guard.q - (msr.data.cmd_jnt_pos + msr.data.cmd_jnt_pos_fri_offset))))
+        stiffness = comp.stiffness if comp is not None else self._stiffness
+        return RemoteStatus(
+            state=intf.state if intf else None, quality=intf.quality if intf else None,
+            control=msr.robot.control if msr is not None else None,
+            command_mode=bool(self._key and self._key[4]), requesting_command=self._requesting,
+            krl_ack=int(msr.krl.int_data[self.config.handshake.index]) if msr is not None else None,
+            krl_int_data=tuple(msr.krl.int_data.tolist()) if msr is not None else None,
+            krl_bool_data=msr.krl.bool_data if msr is not None else None,
+            command_drops=self.command_drops, request_retries=self.request_retries,
+            seq=msr.head.send_seq_count if msr is not None else None,
+            msr_sample_time_s=intf.desired_msr_sample_time if intf else None,
+            cmd_sample_time_s=intf.desired_cmd_sample_time if intf else None,
+            krc_answer_rate=intf.stat.answer_rate if intf else None,
+            krc_latency_s=intf.stat.latency if intf else None, krc_jitter_s=intf.stat.jitter if intf else None,
+            krc_miss_rate=intf.stat.miss_rate if intf else None,
+            krc_miss_counter=intf.stat.miss_counter if intf else None,
+            power=msr.robot.power if msr is not None else None,
+            error=msr.robot.error if msr is not None else None,
+            warning=msr.robot.warning if msr is not None else None,
+            last_measurement_age_s=(time.monotonic_ns() - self._last_mono_ns) * 1e-9 if msr is not None else None,
+            answer_rate_hz=rate,
+            answer_latency_median_us=float(lat[n // 2]) if n else None,
+            answer_latency_p99_us=float(lat[min(n - 1, int(0.99 * n))]) if n else None,
+            measurements=self.measurements, answers=self.answers, malformed=self.malformed,
+            foreign=self.foreign, socket_errors=self.socket_errors, callback_errors=self.callback_errors,
+            rejected_commands=self.rejected_commands, bad_cycle_time=self.bad_cycle_time,
+            watchdog_holding=guard.holding, watchdog_cycles=guard.watchdog_cycles,
+            watchdog_trips=guard.watchdog_trips, velocity_clamped_cycles=guard.velocity_clamped_cycles,
+            position_clamped_cycles=guard.position_clamped_cycles,
+            stiffness=tuple(float(k) for k in stiffness), compliant=comp.compliant if comp is not None else False,
+            compliance_drops=comp.drops if comp is not None else 0,
+            max_tracking_error_rad=tracking, last_error=self.last_error)

@@ -1,0 +1,248 @@
+"""Node ``fri_bridge``: one KUKA LWR 4 over FRI 1.x <-> ROS 2. One per arm; the arm is the namespace.
+
+    vm-fri-bridge --ros-args -r __ns:=/arm1 -p port:=49938 -p krc_host:=192.168.0.20
+
+The FRI side is :class:`vm_fri_mock.bridge.FriRemote` (its own thread, answers every measurement
+at once, no ROS); this node converts. Topics (relative names, so the namespace gives
+``/<arm>/...``; names, types and QoS from vm_msgs_py.topics):
+
+* publishes ``joint_states`` (position = msr_jnt_pos [rad], velocity = finite difference
+  [rad/s], empty on the first sample, effort = msr_jnt_trq [Nm]), ``external_joint_torques``
+  (effort = est_ext_jnt_trq [Nm]) and ``external_wrench`` (est_ext_tcp_ft, FRI order
+  Fx Fy Fz Tz Ty Tx reordered) -- once per real measurement, published straight from the FRI
+  thread after the answer is sent (rclpy publishers are thread-safe; no executor wake-up per
+  sample, which is what keeps the CPU low);
+* publishes ``fri_status`` (DiagnosticArray, one status, key/values: state, command_mode, fresh,
+  quality, counters, ...) at ``status_rate_hz`` and at once when state/quality/request change;
+* subscribes ``velocity_controller/commands`` (Float64MultiArray, 7 values [rad/s], joint order
+  A1 A2 E1 A3 A4 A5 A6 by position); a bad one is rejected (logged at most once a second, counted
+  in fri_status ``rejected_commands``) and the arm holds.
+
+Whether the arm moves: fri_status ``command_mode`` is 'true' only while the KRC is in CMD (drives
+on) and the bridge integrates the commands; ``fresh`` is 'false' when the last measurement is
+older than ``stale_after_s``. The status level is OK only when both hold (WARN: not commanding,
+ERROR: stale). Parameters, with units and choices: config/params/fri_bridge.yaml; only
+``auto_command`` can change at run time.
+"""
+
+from __future__ import annotations
+
+import array
+import sys
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.node import Node
+from vm_msgs_py.conversions import msg_to_float64_array
+from vm_msgs_py.node_runner import run_node
+from vm_msgs_py.errors import VmMsgsError
+from vm_msgs_py.topics import msg_class, qos_profile, topic_spec
+
+from vm_fri_mock.bridge import (BridgeConfigError, BridgeError, CommandGuard, CompliancePolicy, Cycle, FriRemote,
+                                KrlHandshake, RemoteConfig, robot_limits)
+from vm_fri_mock.fri import DEFAULT_PORT, LBR_MNJ, FriQuality
+
+LWR_JOINTS = ['a1', 'a2', 'e1', 'a3', 'a4', 'a5', 'a6']
+# The FRI thread must get the GIL back within a fraction of a 1..2 ms cycle when it wakes; with
+# CPython's default 5 ms a callback running in the executor thread can hold it past the deadline.
+GIL_SWITCH_INTERVAL_S = 2e-4
+_PORT = ParameterDescriptor(integer_range=[IntegerRange(from_value=0, to_value=65535, step=1)])
+_NUMBERS = ParameterDescriptor(dynamic_typing=True)   # 1 or 7 numbers, ints accepted, checked below
+_EMPTY = np.empty(0)
+
+
+def _relative(key: str) -> tuple[str, type, object]:
+    """(name relative to the arm namespace, message class, QoS) of a per-arm topic of the table."""
+    spec = topic_spec(key)
+    return spec.pattern.removeprefix('/{arm}/'), msg_class(spec.msg_type), qos_profile(spec.qos_kind)
+
+
+class FriBridgeNode(Node):
+    """The bridge of one arm. Raises rclpy ParameterException subclasses naming a bad parameter."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('fri_bridge', **kwargs)
+        self.arm = self.get_namespace().strip('/').split('/')[-1]
+        if not self.arm:
+            raise InvalidParameterValueException('__ns', '/', 'run one bridge per arm: -r __ns:=/arm1')
+        p = self._param
+        robot, margin, scale = p('limits.robot', 'lwr4'), p('limits.position_margin', 0.0349), \
+            p('limits.velocity_scale', 0.9)
+        q_min, q_max, dq_max = (a.tolist() for a in self._checked(robot_limits, robot, margin, scale))
+        limits = (p('limits.q_min', q_min, _NUMBERS), p('limits.q_max', q_max, _NUMBERS),
+                  p('limits.dq_max', dq_max, _NUMBERS), p('command_timeout_s', 0.05))
+        stiffness = p('jnt_stiffness', [1000.0] * LBR_MNJ, _NUMBERS)
+        config = dict(
+            bind_host=p('bind_host', '127.0.0.1'), port=p('port', DEFAULT_PORT, _PORT),
+            krc_host=p('krc_host', '127.0.0.1'), krc_port=p('krc_port', 0, _PORT),
+            jnt_stiffness=stiffness, jnt_damping=p('jnt_damping', [0.7] * LBR_MNJ, _NUMBERS),
+            auto_command=p('auto_command', True), min_command_quality=p('min_command_quality', 'OK'),
+            handshake=(p('krl.index', 0), p('krl.command_value', 1), p('krl.monitor_value', 0),
+                       p('krl.request_timeout_s', 2.0), p('krl.rearm_s', 0.1)),
+            velocity_cutoff_hz=p('velocity_cutoff_hz', 0.0))
+        compliance = p('compliance.enabled', False), dict(
+            torque_threshold=p('compliance.torque_threshold', [20.0, 20.0, 15.0, 15.0, 10.0, 5.0, 5.0], _NUMBERS),
+            low_stiffness=p('compliance.low_stiffness', [50.0] * LBR_MNJ, _NUMBERS), ramp_s=p('compliance.ramp_s', 2.0),
+            hold_s=p('compliance.hold_s', 0.2))
+        self.joint_names = p('joint_names', LWR_JOINTS)
+        self.wrench_frame = p('wrench_frame_id', '') or f'{self.arm}_tcp'
+        self.stale_after_s = p('stale_after_s', 0.1)
+        self.external_every = p('external_decimation', 1)
+        status_rate_hz = p('status_rate_hz', 10.0)
+        if len(self.joint_names) != LBR_MNJ:
+            raise InvalidParameterValueException('joint_names', self.joint_names, f'expected {LBR_MNJ} names')
+        if not 1 <= self.external_every <= 1000:
+            raise InvalidParameterValueException('external_decimation', self.external_every, 'expected 1..1000')
+        if not 0.0 < status_rate_hz <= 100.0:
+            raise InvalidParameterValueException('status_rate_hz', status_rate_hz, 'expected 0 < rate <= 100 [Hz]')
+        if config['min_command_quality'] not in FriQuality.__members__:
+            raise InvalidParameterValueException('min_command_quality', config['min_command_quality'],
+                                                 f'expected one of {list(FriQuality.__members__)}')
+        config['min_command_quality'] = FriQuality[config['min_command_quality']]
+        config['handshake'] = self._checked(KrlHandshake, *config['handshake'])
+        guard = self._checked(CommandGuard, *limits)
+        policy = self._checked(CompliancePolicy, stiffness, n=LBR_MNJ, **compliance[1]) if compliance[0] else None
+        self.msgs = _Messages(self)
+        try:
+            self.remote = self._checked(FriRemote, self._checked(RemoteConfig, **config), guard, policy,
+                                        on_cycle=self._on_cycle, clock_ns=lambda: self.get_clock().now().nanoseconds)
+        except OSError as err:
+            raise InvalidParameterValueException('port', config['port'],
+                                                 f'cannot bind {config["bind_host"]}:{config["port"]}: {err}') from None
+        name, cls, qos = _relative('velocity_commands')
+        self.create_subscription(cls, name, self._on_command, qos)
+        self.create_timer(1.0 / status_rate_hz, self._publish_status)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.remote.start()
+        self.get_logger().info(
+            f'FRI remote of {self.arm} on {config["bind_host"]}:{self.remote.port}, KRC {config["krc_host"]}; '
+            f'auto_command {config["auto_command"]}, compliance {"on" if policy else "off"}')
+
+    def _param(self, name: str, default: object, descriptor: ParameterDescriptor | None = None) -> object:
+        return self.declare_parameter(name, default, descriptor).value
+
+    @staticmethod
+    def _checked(make, *args, **kwargs):
+        """``make(*args)``, a BridgeConfigError turned into rclpy's exception naming the parameter."""
+        try:
+            return make(*args, **kwargs)
+        except BridgeConfigError as err:
+            raise InvalidParameterValueException(err.name, err.value, err.reason) from None
+
+    def _on_command(self, msg) -> None:
+        try:
+            dq = msg_to_float64_array(msg, check_finite=False)
+            self.remote.submit_velocity(dq)          # counts and holds on a rejected command itself
+        except VmMsgsError as err:                   # a layout that does not fit its data
+            self.remote.reject(err)
+            self._warn_rejected(err)
+        except BridgeError as err:
+            self._warn_rejected(err)
+
+    def _warn_rejected(self, err: Exception) -> None:
+        self.get_logger().warning(f'{err} (rejected so far: {self.remote.rejected_commands})',
+                                  throttle_duration_sec=1.0)
+
+    def _on_cycle(self, cycle: Cycle) -> None:   # FRI thread, after the answer went out
+        self.msgs.publish_cycle(cycle)
+        if cycle.changed:
+            self._publish_status()
+
+    def _publish_status(self) -> None:
+        self.msgs.publish_status(self.remote.status(), self.stale_after_s)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name == 'auto_command':
+                self.remote.auto_command = bool(param.value)
+            elif param.name != 'use_sim_time':
+                return SetParametersResult(successful=False, reason=f'{param.name} is read at start only')
+        return SetParametersResult(successful=True)
+
+    def destroy_node(self) -> None:
+        if hasattr(self, 'remote'):
+            self.remote.stop()   # the FRI thread publishes: stop it before the publishers go
+        super().destroy_node()
+
+
+class _Messages:
+    """The node's publishers and preallocated messages (filled in place from the FRI thread)."""
+
+    def __init__(self, node: FriBridgeNode) -> None:
+        self.node = node
+        self.pubs = {key: node.create_publisher(cls, name, qos) for key, (name, cls, qos) in
+                     ((k, _relative(k)) for k in ('joint_states', 'external_joint_torques', 'external_wrench',
+                                                  'fri_status'))}
+        self.joints = msg_class('sensor_msgs/msg/JointState')(name=list(node.joint_names))
+        self.ext = msg_class('sensor_msgs/msg/JointState')(name=list(node.joint_names))
+        self.wrench = msg_class('geometry_msgs/msg/WrenchStamped')()
+        self.wrench.header.frame_id = node.wrench_frame
+        self.status_name = node.get_fully_qualified_name()
+        self.every, self.count = node.external_every, 0
+
+    def publish_cycle(self, cycle: Cycle) -> None:
+        data, (sec, nanosec) = cycle.msr.data, divmod(cycle.stamp_ns, 1_000_000_000)
+        js, ext, w = self.joints, self.ext, self.wrench
+        for msg in (js, ext, w):   # every message of one measurement carries its stamp
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+        js.position, js.effort = _doubles(data.msr_jnt_pos), _doubles(data.msr_jnt_trq)
+        js.velocity = _doubles(cycle.dq_msr) if cycle.dq_msr is not None else _doubles(_EMPTY)
+        self.pubs['joint_states'].publish(js)
+        self.count += 1
+        if self.count < self.every:
+            return
+        self.count = 0
+        ext.effort = _doubles(data.est_ext_jnt_trq)
+        fx, fy, fz, tz, ty, tx = data.est_ext_tcp_ft.tolist()   # FRI order Fx Fy Fz Tz Ty Tx
+        f, t = w.wrench.force, w.wrench.torque
+        f.x, f.y, f.z, t.x, t.y, t.z = fx, fy, fz, tx, ty, tz
+        self.pubs['external_joint_torques'].publish(ext)
+        self.pubs['external_wrench'].publish(w)
+
+    def publish_status(self, s, stale_after_s: float) -> None:
+        age = s.last_measurement_age_s
+        fresh = age is not None and age <= stale_after_s
+        state = s.state.name if s.state is not None else 'NONE'
+        if not fresh:
+            level, text = DiagnosticStatus.ERROR, 'no measurements' if age is None else f'stale ({age:.3f} s)'
+        elif s.command_mode:
+            level, text = DiagnosticStatus.OK, 'command mode'
+        else:
+            level, text = DiagnosticStatus.WARN, f'{state}, not commanding'
+        values = {'state': state, 'command_mode': s.command_mode, 'fresh': fresh,
+                  'quality': s.quality.name if s.quality is not None else 'NONE',
+                  'control': s.control.name if s.control is not None else 'NONE'}
+        values.update((k, v) for k, v in vars(s).items() if k not in values)
+        status = DiagnosticStatus(level=level, name=self.status_name, message=f'{text}; quality {values["quality"]}',
+                                  hardware_id=f'{self.node.arm} FRI', values=[
+                                      KeyValue(key=k, value=_text(v)) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.pubs['fri_status'].publish(msg)
+
+
+def _doubles(a: np.ndarray) -> array.array:
+    """A float64 array as the array('d') a message field stores (skips the per-element checks)."""
+    return array.array('d', a.tobytes())
+
+
+def _text(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if value is None:
+        return ''
+    if isinstance(value, tuple):
+        return ' '.join(_text(v) for v in value)
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(value.name if hasattr(value, 'name') else value)
+
+
+def main(args=None) -> int:
+    return run_node(FriBridgeNode, 'fri_bridge', (BridgeError,), args, switch_interval_s=GIL_SWITCH_INTERVAL_S)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

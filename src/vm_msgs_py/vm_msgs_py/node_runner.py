@@ -1,0 +1,58 @@
+"""The one ``main()`` of every vm node: localhost discovery, init, spin, clean shutdown, exit codes.
+
+Spins on rclpy's EventsExecutor (about half the CPU of the SingleThreadedExecutor here, see
+INTEROP.md) with ``spin_once`` in a loop, because the Jazzy EventsExecutor's ``spin()`` does not
+return on SIGINT/SIGTERM. A configuration error while the node is built (a bad parameter, a bad
+scenario) is one log line and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Callable, Sequence
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from vm_msgs_py.env import ensure_localhost_discovery
+
+
+def spin(node: Node) -> None:
+    """Spin one node on an EventsExecutor until its context shuts down."""
+    from rclpy.experimental.events_executor import EventsExecutor
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.25)
+    finally:
+        executor.shutdown()
+
+
+def run_node(make_node: Callable[[], Node], name: str, config_errors: Sequence[type[BaseException]] = (),
+             args: list[str] | None = None, switch_interval_s: float | None = None) -> int:
+    """Build the node with ``make_node()`` and spin it; 0 on a clean stop, 2 on a bad configuration.
+
+    ``switch_interval_s`` shortens the GIL switch interval for nodes with a real-time thread
+    (the FRI answer path must not wait 5 ms for the executor thread to yield).
+    """
+    ensure_localhost_discovery()
+    if switch_interval_s is not None:
+        sys.setswitchinterval(switch_interval_s)
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterException, *config_errors) as err:
+        rclpy.logging.get_logger(name).fatal(f'{name}: {err}')
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
