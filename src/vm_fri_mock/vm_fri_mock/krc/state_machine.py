@@ -1,0 +1,250 @@
+"""The FRI state machine of one simulated arm, as a KRL program drives it, and the KRC's command checks.
+
+States (msr.intf.state, FriState): OFF -> MON -> CMD -> MON. On a real KRC only KRL changes them
+(friOpen, friStart, friStop); applications ask KRL through the user values of the datagrams. The mock
+behaves like this KRL program::
+
+    friOpen(cycle)                                    ; OFF -> MON, open_delay_s after the start
+    LOOP
+      $FRI_TO_INT[1] = $FRI_STATE                     ; mirrored every cycle
+      IF $FRI_FRM_INT[1] == 1 AND $FRI_QUAL >= #OK    ; remote asks for command mode
+        friStart()                                    ; MON -> CMD (refused on a wrong mirror, ...)
+      IF $FRI_FRM_INT[1] == 0
+        friStop()                                     ; CMD -> MON
+    ENDLOOP
+
+KRL handshake convention (user values, index 0 = KRL's $FRI_..._INT[1]):
+
+* remote -> mock, cmd.krl.int_data[0]: **1 = request command mode**, **0 = request monitor mode**
+  (other values are ignored and counted, krl_bad_request).
+* mock -> remote: msr.krl.int_data[0] = the current FriState (0 OFF, 1 MON, 2 CMD, same as
+  msr.intf.state); msr.krl.int_data[1] = the Reason of the last refusal or forced drop (0 none);
+  msr.krl.bool_data bit 0 = an error is latched; msr.robot.error = the latched Reason (0 none).
+* A refused switch or a forced drop *latches*: the mock stays in MON until the remote has sent
+  int_data[0] = 0 once (acknowledge), then a new request 1 is considered.
+
+MON -> CMD is taken on a request 1 when quality >= min_for_cmd (OK; KRL waits, nothing is counted
+while it is lower), and only if the command is acceptable: cmd_flags equal to the control mode's
+(JNT_IMP: 0x35; POSITION: 0x01), the **mirror rule** cmd.jnt_pos == msr.cmd_jnt_pos +
+msr.cmd_jnt_pos_fri_offset within mirror_tol_rad (1e-4 rad) — a wrong mirror raises the KRC's
+interpolation error: the switch is refused (Reason.MIRROR) — and the command limits below. (After a
+forced drop cmd_jnt_pos changes to where the arm stopped; answers to measurements sent before the drop
+are not judged by the mirror rule.)
+
+In CMD the mock tracks cmd.jnt_pos (reported as cmd_jnt_pos = the KRL position held at the switch,
+cmd_jnt_pos_fri_offset = jnt_pos - that) with the commanded stiffness, damping and add_jnt_trq; a
+missed answer holds the last command. It drops to MON, logs why and counts it, when
+
+* the quality is UNACCEPTABLE (persistent late or missing answers) — Reason.QUALITY;
+* a command is beyond limits: jnt_pos outside the URDF position limits (POSITION_LIMIT), a jump in
+  jnt_pos from the last accepted one larger than dq_max * cycle * n + jump_tol_rad, n = the number of
+  measurements between the two commands' refl_seq_count (1 when every answer is on time; a remote that
+  answers a backlog in a burst may step n cycles' worth) (VELOCITY_LIMIT), jnt_stiffness outside
+  0..5000 Nm/rad (STIFFNESS_LIMIT), jnt_damping outside 0..1 (DAMPING_LIMIT), |add_jnt_trq| above the
+  URDF effort limit (TORQUE_LIMIT), or cmd_flags changed (FLAGS).
+
+On a forced drop the arm stops where it is (the KRL position becomes msr_jnt_pos); on a requested
+stop it stays at the last commanded position. In OFF and MON the arm is held at the KRL position
+with the arm's mon_stiffness / mon_damping (in OFF the brakes hold it: no motion at all).
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+from typing import Callable
+
+import numpy as np
+
+from vm_fri_mock.fri import JNT_IMP_FLAGS, JNT_POS_FLAGS, CmdDatagram, CmdFlags, FriControl, FriQuality, FriState
+from vm_fri_mock.krc.config import ArmConfig, LimitsConfig, QualityConfig
+from vm_fri_mock.krc.stats import ArmStats
+
+__all__ = ['KrcStateMachine', 'Reason', 'REQUEST_CMD', 'REQUEST_MON']
+
+REQUEST_MON = 0   # cmd.krl.int_data[0]
+REQUEST_CMD = 1
+
+
+class Reason(IntEnum):
+    """Why a switch to CMD was refused or CMD was left by force (msr.krl.int_data[1], msr.robot.error)."""
+
+    NONE = 0
+    QUALITY = 1
+    POSITION_LIMIT = 2
+    VELOCITY_LIMIT = 3
+    STIFFNESS_LIMIT = 4
+    DAMPING_LIMIT = 5
+    TORQUE_LIMIT = 6
+    FLAGS = 7
+    MIRROR = 8
+
+
+class KrcStateMachine:
+    """State, the KRL hold position and the active impedance of one arm; update() once per cycle."""
+
+    def __init__(self, arm: ArmConfig, q_lower: np.ndarray, q_upper: np.ndarray, dq_max: np.ndarray,
+                 tau_max: np.ndarray, cycle_s: float, limits: LimitsConfig, quality: QualityConfig,
+                 stats: ArmStats, log: Callable[[str, str], None]) -> None:
+        self.arm, self.limits, self.stats, self.log = arm, limits, stats, log
+        self.q_lower, self.q_upper, self.tau_max = q_lower, q_upper, tau_max
+        self.max_step = dq_max * cycle_s                       # [rad] per cycle
+        self.min_for_cmd = quality.min_for_cmd
+        self.flags = JNT_IMP_FLAGS if arm.control == FriControl.JNT_IMP else JNT_POS_FLAGS
+        self.state = FriState.OFF
+        self.krl_jnt_pos = np.array(arm.q_init, dtype=np.float64)   # msr.cmd_jnt_pos
+        self.fri_offset = np.zeros_like(self.krl_jnt_pos)           # msr.cmd_jnt_pos_fri_offset
+        self.stiffness = arm.mon_stiffness.copy()
+        self.damping = arm.mon_damping.copy()
+        self.tau_add = np.zeros_like(self.krl_jnt_pos)
+        self.latched = Reason.NONE
+        self.last_reason = Reason.NONE
+        self._last_refl = 0                                     # refl_seq_count of the last accepted command
+        self._mirror_from = 0                                   # first msr seq whose answers must mirror
+        self._mirror_logged = False
+
+    @property
+    def target(self) -> np.ndarray:
+        """[rad] the joint position the impedance pulls to: cmd_jnt_pos + cmd_jnt_pos_fri_offset."""
+        return self.krl_jnt_pos + self.fri_offset
+
+    def open(self) -> None:
+        """friOpen: OFF -> MON."""
+        if self.state == FriState.OFF:
+            self.state = FriState.MON
+            self.stats.opens += 1
+            self._event('info', 'friOpen: OFF -> MON')
+
+    def update(self, cmd: CmdDatagram | None, quality: FriQuality, q_msr: np.ndarray, seq: int = 0) -> None:
+        """One cycle of KRL: ``cmd`` is the newest command since the last cycle (None if none came).
+
+        ``seq``: send_seq_count of the last measurement sent (the next one is seq + 1).
+        """
+        if self.state == FriState.CMD:
+            self._in_cmd(cmd, quality, q_msr)
+            if self.state == FriState.MON:              # commands in flight mirror the old position
+                self._mirror_from = (seq + 1) & 0xFFFF
+        elif self.state == FriState.MON and cmd is not None:
+            self._in_mon(cmd, quality)
+
+    def _request(self, cmd: CmdDatagram) -> int | None:
+        request = int(cmd.krl.int_data[0])
+        if request not in (REQUEST_MON, REQUEST_CMD):
+            self.stats.krl_bad_request += 1
+            return None
+        return request
+
+    def _in_mon(self, cmd: CmdDatagram, quality: FriQuality) -> None:
+        mirrored = bool(np.all(np.abs(cmd.cmd.jnt_pos - self.target) <= self.limits.mirror_tol_rad))
+        if not mirrored and (cmd.head.refl_seq_count - self._mirror_from) & 0xFFFF >= 0x8000:
+            return                                      # answers a measurement from before the drop: no verdict
+        if not mirrored:
+            self.stats.mirror_mismatch_mon += 1
+            if not self._mirror_logged:
+                self._mirror_logged = True
+                self.log('warn', f'{self.arm.name}: MON: cmd.jnt_pos does not mirror msr.cmd_jnt_pos + '
+                         f'cmd_jnt_pos_fri_offset (max error {np.max(np.abs(cmd.cmd.jnt_pos - self.target)):.3g} rad)')
+        request = self._request(cmd)
+        if request == REQUEST_MON:
+            self.latched = Reason.NONE
+            return
+        if request != REQUEST_CMD or self.latched != Reason.NONE or quality < self.min_for_cmd:
+            return
+        reason, detail = (Reason.MIRROR, 'wrong mirror at the switch (interpolation error)') if not mirrored \
+            else self.check(cmd, self.target, 1)
+        if reason != Reason.NONE:
+            self.latched = self.last_reason = reason
+            self.stats.switch_refusals += 1
+            self.stats.refusals_by_reason[reason.name] += 1
+            self._event('warn', f'friStart refused ({reason.name}): {detail}; stays in MON until request 0')
+            return
+        self.state = FriState.CMD
+        self.stats.switches_to_cmd += 1
+        self._apply(cmd)
+        self._event('info', f'friStart: MON -> CMD (quality {quality.name})')
+
+    def _in_cmd(self, cmd: CmdDatagram | None, quality: FriQuality, q_msr: np.ndarray) -> None:
+        if quality == FriQuality.UNACCEPTABLE:
+            self._drop(Reason.QUALITY, 'quality UNACCEPTABLE: persistent late or missing answers', q_msr)
+            return
+        if cmd is None:                                         # a missed answer: hold the last command
+            return
+        request = self._request(cmd)
+        if request == REQUEST_MON:
+            self.krl_jnt_pos = self.target
+            self._to_mon()
+            self.stats.stops_to_mon += 1
+            self._event('info', 'friStop: CMD -> MON (requested)')
+            return
+        cycles = max((cmd.head.refl_seq_count - self._last_refl) & 0xFFFF, 1)
+        reason, detail = self.check(cmd, self.target, cycles)
+        if reason != Reason.NONE:
+            self._drop(reason, detail, q_msr)
+            return
+        self._apply(cmd)
+
+    def check(self, cmd: CmdDatagram, last_target: np.ndarray, cycles: int) -> tuple[Reason, str]:
+        """The first limit the command breaks, as (Reason, detail), or (Reason.NONE, '').
+
+        ``cycles``: measurement periods since ``last_target`` was commanded (bounds the allowed jump).
+        """
+        c, lim = cmd.cmd, self.limits
+        q, flags = c.jnt_pos, c.cmd_flags
+        step = np.abs(q - last_target)
+        allowed = self.max_step * cycles + lim.jump_tol_rad
+        if (flags == self.flags and not (q < self.q_lower).any() and not (q > self.q_upper).any()
+                and not (step > allowed).any()
+                and (not flags & CmdFlags.JNTSTIFF
+                     or (c.jnt_stiffness.min() >= 0 and c.jnt_stiffness.max() <= lim.stiffness_max))
+                and (not flags & CmdFlags.JNTDAMP
+                     or (c.jnt_damping.min() >= 0 and c.jnt_damping.max() <= lim.damping_max))
+                and (not flags & CmdFlags.JNTTRQ or not (np.abs(c.add_jnt_trq) > self.tau_max).any())):
+            return Reason.NONE, ''                              # the fast path, every cycle
+        return self._violation(c, step, allowed, cycles)
+
+    def _violation(self, c, step: np.ndarray, allowed: np.ndarray, cycles: int) -> tuple[Reason, str]:
+        """Which check failed, in words (slow path)."""
+        lim = self.limits
+        if c.cmd_flags != self.flags:
+            return Reason.FLAGS, f'cmd_flags {int(c.cmd_flags):#06x}, the control mode needs {int(self.flags):#06x}'
+        q = c.jnt_pos
+        for j in np.flatnonzero((q < self.q_lower) | (q > self.q_upper))[:1]:
+            return Reason.POSITION_LIMIT, (f'jnt_pos[{j}] = {q[j]:.4f} rad outside '
+                                           f'[{self.q_lower[j]:.4f}, {self.q_upper[j]:.4f}]')
+        for j in np.flatnonzero(step > allowed)[:1]:
+            return Reason.VELOCITY_LIMIT, (f'jnt_pos[{j}] jumps {step[j]:.4g} rad in {cycles} cycle(s), '
+                                           f'the velocity limit allows {allowed[j]:.4g}')
+        for j in np.flatnonzero((c.jnt_stiffness < 0) | (c.jnt_stiffness > lim.stiffness_max))[:1]:
+            return Reason.STIFFNESS_LIMIT, (f'jnt_stiffness[{j}] = {c.jnt_stiffness[j]:g} Nm/rad outside '
+                                            f'[0, {lim.stiffness_max:g}]')
+        for j in np.flatnonzero((c.jnt_damping < 0) | (c.jnt_damping > lim.damping_max))[:1]:
+            return Reason.DAMPING_LIMIT, f'jnt_damping[{j}] = {c.jnt_damping[j]:g} outside [0, {lim.damping_max:g}]'
+        for j in np.flatnonzero(np.abs(c.add_jnt_trq) > self.tau_max)[:1]:
+            return Reason.TORQUE_LIMIT, f'add_jnt_trq[{j}] = {c.add_jnt_trq[j]:g} Nm beyond +-{self.tau_max[j]:g}'
+        raise AssertionError('_violation called on an acceptable command')
+
+    def _apply(self, cmd: CmdDatagram) -> None:
+        c = cmd.cmd
+        self.fri_offset = c.jnt_pos - self.krl_jnt_pos
+        self._last_refl = cmd.head.refl_seq_count
+        if self.flags == JNT_IMP_FLAGS:
+            self.stiffness, self.damping = c.jnt_stiffness.copy(), c.jnt_damping.copy()
+            self.tau_add = c.add_jnt_trq.copy()
+
+    def _drop(self, reason: Reason, detail: str, q_msr: np.ndarray) -> None:
+        self.krl_jnt_pos = np.array(q_msr, dtype=np.float64)
+        self._to_mon()
+        self.latched = self.last_reason = reason
+        self.stats.drops_to_mon += 1
+        self.stats.drops_by_reason[reason.name] += 1
+        self._event('error', f'CMD -> MON ({reason.name}): {detail}; the arm stops; request 0 to acknowledge')
+
+    def _to_mon(self) -> None:
+        self.state = FriState.MON
+        self.fri_offset = np.zeros_like(self.krl_jnt_pos)
+        self.stiffness, self.damping = self.arm.mon_stiffness.copy(), self.arm.mon_damping.copy()
+        self.tau_add = np.zeros_like(self.krl_jnt_pos)
+        self._mirror_logged = False
+
+    def _event(self, level: str, text: str) -> None:
+        self.stats.last_event = text
+        self.log(level, f'{self.arm.name}: {text}')

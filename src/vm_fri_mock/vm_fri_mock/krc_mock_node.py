@@ -1,0 +1,156 @@
+"""rclpy node ``fri_mock``: the KRC mock (vm_fri_mock.krc.KrcServer) behind ROS parameters.
+
+The FRI loop runs in the server's own thread on a monotonic-clock schedule (not on an rclpy timer, so
+the executor's load does not shift the 2 ms cycle); the node only reads parameters, starts the server,
+and publishes ground truth and a status for tests and plots:
+
+* ``/<namespace>/fri_mock/true_joint_states`` (sensor_msgs/JointState, QoS sensor) at truth_rate_hz:
+  position [rad], velocity [rad/s] (fault perturbation included), effort = the true external joint
+  torque [Nm] (what est_ext_jnt_trq reports).
+* ``/fri_mock/status`` (diagnostic_msgs/DiagnosticArray, QoS default) every status_period_s: per arm
+  the FRI state, quality and every counter; the cycle timing.
+
+Parameters (defaults: vm_fri_mock.krc.config): cycle_s [s], open_delay_s [s], seed, arms (names);
+per arm ``<arm>.robot``, ``<arm>.q_init`` [rad], ``<arm>.base.xyz`` [m], ``<arm>.base.rpy`` [rad],
+``<arm>.local_host``, ``<arm>.local_port`` (0 = free), ``<arm>.remote_host``, ``<arm>.remote_port``
+(49938 + index), ``<arm>.control`` (jnt_imp | position), ``<arm>.mon_stiffness`` [Nm/rad],
+``<arm>.mon_damping``, ``<arm>.armature`` [kg m^2]; ``coupling.mode`` (none | spring | compression),
+``coupling.stiffness_n_m``, ``coupling.damping_n_s_m``, ``coupling.rest_length_m`` (< 0: the distance at
+start), ``coupling.substeps``; ``faults_file`` (YAML; '' = none) and ``faults_key`` (dotted key of the
+fault list in it, 'faults'); truth_rate_hz [Hz] (0 = off), status_period_s [s].
+"""
+
+from __future__ import annotations
+
+import sys
+
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from vm_fri_mock.fri import FriQuality
+from vm_fri_mock.krc import KrcConfig, KrcConfigError, KrcServer
+from vm_fri_mock.krc.config import ARM_DEFAULTS, TOP_DEFAULTS, default_remote_port
+from vm_fri_mock.krc.coupling import COUPLING_DEFAULTS
+from vm_msgs_py.node_runner import run_node
+from vm_msgs_py.topics import qos_profile
+
+_LEVEL = {FriQuality.PERFECT: DiagnosticStatus.OK, FriQuality.OK: DiagnosticStatus.OK,
+          FriQuality.BAD: DiagnosticStatus.WARN, FriQuality.UNACCEPTABLE: DiagnosticStatus.ERROR}
+
+
+class KrcMockNode(Node):
+    """Parameters -> KrcServer (own thread); ground truth and status publishers."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('fri_mock', **kwargs)
+        p = self._param
+        arms = list(p('arms', ['arm1']))
+        config = {key: p(key, default) for key, default in TOP_DEFAULTS.items()}
+        config['arms'] = {}
+        for i, arm in enumerate(arms):
+            a = {key: p(f'{arm}.{key}', default) for key, default in ARM_DEFAULTS.items()}
+            a['remote_port'] = p(f'{arm}.remote_port', default_remote_port(i))
+            a['base'] = {'xyz': a.pop('base.xyz'), 'rpy': a.pop('base.rpy')}
+            config['arms'][arm] = a
+        coupling = {key: p(f'coupling.{key}', default) for key, default in COUPLING_DEFAULTS.items()}
+        coupling['mode'] = p('coupling.mode', 'none')
+        rest = p('coupling.rest_length_m', -1.0)
+        if rest >= 0.0:
+            coupling['rest_length_m'] = rest
+        config['coupling'] = coupling
+        config['faults'] = self._faults(p('faults_file', ''), p('faults_key', 'faults'))
+        truth_rate_hz = p('truth_rate_hz', 100.0)
+        status_period_s = p('status_period_s', 1.0)
+        try:
+            self.config = KrcConfig.from_dict(config)
+        except KrcConfigError as exc:
+            name = exc.name.removeprefix('arms.')             # arms.arm1.remote_port -> arm1.remote_port
+            if name.startswith('faults'):
+                name = f'faults_file ({exc.name})'
+            raise InvalidParameterValueException(name, exc.value, f'{name}: {exc.reason}') from exc
+        self.server = KrcServer(self.config, log=self._log)
+        self._truth_pubs = {a.name: self.create_publisher(JointState, f'/{a.namespace}/fri_mock/true_joint_states',
+                                                          qos_profile('sensor')) for a in self.config.arms}
+        self._status_pub = self.create_publisher(DiagnosticArray, '/fri_mock/status', qos_profile('default'))
+        if truth_rate_hz > 0.0:
+            self.create_timer(1.0 / truth_rate_hz, self._publish_truth)
+        if status_period_s > 0.0:
+            self.create_timer(status_period_s, self._publish_status)
+        ports = ', '.join(f'{a.name} {self.server.local_address(a.name)[1]} -> {a.remote_host}:{a.remote_port}'
+                          for a in self.config.arms)
+        self.get_logger().info(f'KRC mock running, cycle {self.config.cycle_s * 1e3:g} ms: {ports}')
+        self.server.start()
+
+    def _param(self, name: str, default):
+        return self.declare_parameter(name, default).value
+
+    def _faults(self, path: str, key: str) -> list:
+        if not path:
+            return []
+        try:
+            with open(path, encoding='utf-8') as f:
+                data = yaml.safe_load(f)
+        except (OSError, yaml.YAMLError) as exc:
+            raise InvalidParameterValueException('faults_file', path, f'faults_file: cannot read: {exc}') from exc
+        for part in key.split('.') if key else ():
+            if not isinstance(data, dict) or part not in data:
+                raise InvalidParameterValueException('faults_key', key, f'faults_key: no key {part!r} in {path}')
+            data = data[part]
+        return data if data is not None else []
+
+    def _log(self, level: str, text: str) -> None:
+        logger = self.get_logger()   # rclpy wants one severity per call site: one call per level
+        if level == 'error':
+            logger.error(text)
+        elif level == 'warn':
+            logger.warning(text)
+        elif level == 'debug':
+            logger.debug(text)
+        else:
+            logger.info(text)
+
+    def _publish_truth(self) -> None:
+        snap = self.server.snapshot()
+        stamp = self.get_clock().now().to_msg()
+        for arm in self.config.arms:
+            truth = snap.arms[arm.name]
+            msg = JointState()
+            msg.header.stamp = stamp
+            msg.name = self.server.endpoints[arm.name].model.joint_names
+            msg.position, msg.velocity, msg.effort = truth.q.tolist(), truth.dq.tolist(), truth.tau_ext.tolist()
+            self._truth_pubs[arm.name].publish(msg)
+
+    def _publish_status(self) -> None:
+        snap, msg = self.server.snapshot(), DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        timing = self.server.timing.summary()
+        for name, stats in self.server.stats.items():
+            truth = snap.arms[name]
+            values = {'state': truth.state.name, 'quality': truth.quality.name, 't_s': f'{snap.t_s:.3f}',
+                      'loop_errors': str(self.server.loop_errors),
+                      **{k: str(v) for k, v in stats.as_dict().items()},
+                      **{f'timing.{k}': f'{v:.4g}' for k, v in timing.items()}}
+            msg.status.append(DiagnosticStatus(
+                level=_LEVEL[truth.quality], name=f'fri_mock/{name}', hardware_id=name,
+                message=f'{truth.state.name} {truth.quality.name}',
+                values=[KeyValue(key=k, value=v) for k, v in values.items()]))
+        self._status_pub.publish(msg)
+
+    def destroy_node(self) -> None:
+        server = getattr(self, 'server', None)
+        if server is not None:
+            server.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    # the FRI thread gets the GIL back within 0.5 ms, not 5 ms; ValueError covers KrcConfigError,
+    # vm_control's ConfigError (robot model); OSError a port that cannot be bound
+    return run_node(KrcMockNode, 'fri_mock', (ValueError, OSError), args, switch_interval_s=0.0005)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
