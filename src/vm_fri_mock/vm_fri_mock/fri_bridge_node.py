@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import array
 import sys
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -81,7 +82,7 @@ class FriBridgeNode(Node):
             auto_command=p('auto_command', True), min_command_quality=p('min_command_quality', 'OK'),
             handshake=(p('krl.index', 0), p('krl.command_value', 1), p('krl.monitor_value', 0),
                        p('krl.request_timeout_s', 2.0), p('krl.rearm_s', 0.1)),
-            velocity_cutoff_hz=p('velocity_cutoff_hz', 0.0))
+            velocity_cutoff_hz=p('velocity_cutoff_hz', 0.0), realtime_priority=p('realtime_priority', 0))
         compliance = p('compliance.enabled', False), dict(
             torque_threshold=p('compliance.torque_threshold', [20.0, 20.0, 15.0, 15.0, 10.0, 5.0, 5.0], _NUMBERS),
             low_stiffness=p('compliance.low_stiffness', [50.0] * LBR_MNJ, _NUMBERS), ramp_s=p('compliance.ramp_s', 2.0),
@@ -116,6 +117,9 @@ class FriBridgeNode(Node):
         self.create_timer(1.0 / status_rate_hz, self._publish_status)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.remote.start()
+        time.sleep(0.01)       # the thread sets its scheduling first thing
+        if self.remote.realtime_error:
+            self.get_logger().warning(f'FRI thread keeps normal scheduling: {self.remote.realtime_error}')
         self.get_logger().info(
             f'FRI remote of {self.arm} on {config["bind_host"]}:{self.remote.port}, KRC {config["krc_host"]}; '
             f'auto_command {config["auto_command"]}, compliance {"on" if policy else "off"}')

@@ -16,7 +16,9 @@ per arm ``<arm>.robot``, ``<arm>.q_init`` [rad], ``<arm>.base.xyz`` [m], ``<arm>
 (49938 + index), ``<arm>.control`` (jnt_imp | position), ``<arm>.mon_stiffness`` [Nm/rad],
 ``<arm>.mon_damping``, ``<arm>.armature`` [kg m^2]; ``coupling.mode`` (none | spring | compression),
 ``coupling.stiffness_n_m``, ``coupling.damping_n_s_m``, ``coupling.rest_length_m`` (< 0: the distance at
-start), ``coupling.substeps``; ``faults_file`` (YAML; '' = none) and ``faults_key`` (dotted key of the
+start), ``coupling.substeps``; ``quality.window`` [cycles], ``quality.ok_miss_rate``,
+``quality.bad_miss_rate``, ``quality.min_for_cmd`` (the quality model, krc/quality.py);
+``faults_file`` (YAML; '' = none) and ``faults_key`` (dotted key of the
 fault list in it, 'faults'); truth_rate_hz [Hz] (0 = off), status_period_s [s].
 """
 
@@ -32,7 +34,7 @@ from sensor_msgs.msg import JointState
 
 from vm_fri_mock.fri import FriQuality
 from vm_fri_mock.krc import KrcConfig, KrcConfigError, KrcServer
-from vm_fri_mock.krc.config import ARM_DEFAULTS, TOP_DEFAULTS, default_remote_port
+from vm_fri_mock.krc.config import ARM_DEFAULTS, TOP_DEFAULTS, QualityConfig, default_remote_port
 from vm_fri_mock.krc.coupling import COUPLING_DEFAULTS
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.topics import qos_profile
@@ -61,6 +63,11 @@ class KrcMockNode(Node):
         if rest >= 0.0:
             coupling['rest_length_m'] = rest
         config['coupling'] = coupling
+        q = QualityConfig()
+        config['quality'] = {'window': p('quality.window', q.window),
+                             'ok_miss_rate': p('quality.ok_miss_rate', q.ok_miss_rate),
+                             'bad_miss_rate': p('quality.bad_miss_rate', q.bad_miss_rate),
+                             'min_for_cmd': p('quality.min_for_cmd', q.min_for_cmd.name)}
         config['faults'] = self._faults(p('faults_file', ''), p('faults_key', 'faults'))
         truth_rate_hz = p('truth_rate_hz', 100.0)
         status_period_s = p('status_period_s', 1.0)

@@ -2,16 +2,21 @@
 
 Spins on rclpy's EventsExecutor (about half the CPU of the SingleThreadedExecutor here, see
 INTEROP.md) with ``spin_once`` in a loop, because the Jazzy EventsExecutor's ``spin()`` does not
-return on SIGINT/SIGTERM. A configuration error while the node is built (a bad parameter, a bad
-scenario) is one log line and exit code 2, never a traceback.
+return on SIGINT/SIGTERM. SIGINT and SIGTERM only stop that loop; the node is then destroyed and
+rclpy shut down in order (rclpy's own handlers would invalidate the context under a running
+callback). A configuration error while the node is built (a bad parameter, a bad scenario) is
+one log line and exit code 2, never a traceback.
 """
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from typing import Callable, Sequence
 
 import rclpy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -19,14 +24,14 @@ from rclpy.node import Node
 from vm_msgs_py.env import ensure_localhost_discovery
 
 
-def spin(node: Node) -> None:
-    """Spin one node on an EventsExecutor until its context shuts down."""
+def spin(node: Node, stop: threading.Event | None = None) -> None:
+    """Spin one node on an EventsExecutor until ``stop`` is set or its context shuts down."""
     from rclpy.experimental.events_executor import EventsExecutor
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     try:
-        while node.context.ok():
-            executor.spin_once(timeout_sec=0.25)
+        while node.context.ok() and not (stop is not None and stop.is_set()):
+            executor.spin_once(timeout_sec=0.1)
     finally:
         executor.shutdown()
 
@@ -41,11 +46,14 @@ def run_node(make_node: Callable[[], Node], name: str, config_errors: Sequence[t
     ensure_localhost_discovery()
     if switch_interval_s is not None:
         sys.setswitchinterval(switch_interval_s)
-    rclpy.init(args=args)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = make_node()
-        spin(node)
+        spin(node, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterException, *config_errors) as err:

@@ -78,6 +78,7 @@ from vm_fri_mock.bridge.command_guard import CommandGuard, _vector, check_veloci
 from vm_fri_mock.bridge.compliance import CompliancePolicy
 from vm_fri_mock.bridge.errors import BridgeConfigError, CommandRejectedError
 from vm_fri_mock.errors import FriCodecError
+from vm_fri_mock.realtime import make_thread_realtime
 from vm_fri_mock.fri import (DEFAULT_PORT, FRI_USER_SIZE, JNT_IMP_FLAGS, JNT_POS_FLAGS, LBR_MNJ, MSR_SIZE,
                              CmdDatagram, FriControl, FriQuality, FriState, MsrDatagram, decode_msr, encode_cmd,
                              next_seq)
@@ -136,6 +137,7 @@ class RemoteConfig:
     handshake: KrlHandshake = field(default_factory=KrlHandshake)
     velocity_cutoff_hz: float = 0.0       # low-pass of the measured velocity [Hz]; 0: raw finite difference
     recv_timeout_s: float = 0.1           # how often the thread looks at its stop flag [s]
+    realtime_priority: int = 0            # SCHED_FIFO priority of the FRI thread, 1..99; 0: normal scheduling
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
@@ -274,6 +276,7 @@ class FriRemote:
         self.rejected_commands = 0       # written by the submitting thread only
         self.last_error = ''
         self._stop = threading.Event()
+        self.realtime_error: Optional[str] = None     # why SCHED_FIFO was refused, if it was asked for
         self._thread: Optional[threading.Thread] = None
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -346,6 +349,8 @@ class FriRemote:
     # ---- the FRI thread ----
 
     def _run(self) -> None:
+        if self.config.realtime_priority > 0:
+            self.realtime_error = make_thread_realtime(self.config.realtime_priority)
         sock, stop = self._sock, self._stop
         krc_ip, krc_port = self._krc_ip, self.config.krc_port
         stamped = self._kernel_stamps

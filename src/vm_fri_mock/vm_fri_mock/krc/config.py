@@ -6,6 +6,7 @@ are KrcConfigError naming the dotted key path. Schema, units in brackets, defaul
     cycle_s: 0.002             # [s] measurement period, 0.001 .. 0.02 (KRL friOpen(ms))
     open_delay_s: 0.05         # [s] OFF -> MON (the KRL program's friOpen) this long after start
     seed: 0                    # seeds every random fault (integer >= 0)
+    realtime_priority: 0       # SCHED_FIFO priority of the mock's thread (1..99; 0 = normal scheduling)
     arms:                      # name -> arm, one or more, in order (arm index = position)
       arm1:
         robot: lwr4            # vm_control.robots.load_arm key or URDF path
@@ -47,7 +48,7 @@ __all__ = ['ARM_DEFAULTS', 'DEFAULT_CYCLE_S', 'TOP_DEFAULTS', 'ArmConfig', 'KrcC
 
 DEFAULT_CYCLE_S = 0.002
 # The defaults, in one place: the reader below and the node's parameter declarations use these.
-TOP_DEFAULTS = {'cycle_s': DEFAULT_CYCLE_S, 'open_delay_s': 0.05, 'seed': 0}
+TOP_DEFAULTS = {'cycle_s': DEFAULT_CYCLE_S, 'open_delay_s': 0.05, 'seed': 0, 'realtime_priority': 0}
 ARM_DEFAULTS = {'robot': 'lwr4', 'base.xyz': [0.0] * 3, 'base.rpy': [0.0] * 3, 'q_init': [0.0] * LBR_MNJ,
                 'local_host': '127.0.0.1', 'local_port': 0, 'remote_host': '127.0.0.1', 'control': 'jnt_imp',
                 'mon_stiffness': 1000.0, 'mon_damping': 0.7, 'armature': 0.05}
@@ -189,6 +190,7 @@ class KrcConfig:
     quality: QualityConfig = QualityConfig()
     limits: LimitsConfig = LimitsConfig()
     faults: tuple = ()              # faults.FaultSpec, ...
+    realtime_priority: int = 0      # SCHED_FIFO priority of the mock's thread, 1..99; 0: normal scheduling
 
     @property
     def arm_names(self) -> tuple[str, ...]:
@@ -207,6 +209,7 @@ class KrcConfig:
         cycle_s = top.number('cycle_s', TOP_DEFAULTS['cycle_s'], *CYCLE_RANGE_S)
         open_delay_s = top.number('open_delay_s', TOP_DEFAULTS['open_delay_s'], 0.0, 3600.0)
         seed = top.integer('seed', TOP_DEFAULTS['seed'], 0, 2**32 - 1)
+        realtime_priority = top.integer('realtime_priority', TOP_DEFAULTS['realtime_priority'], 0, 99)
         arms_in = top.raw('arms')
         if not isinstance(arms_in, dict) or not arms_in:
             raise top.error('arms', arms_in, 'expected a mapping of arm name -> arm settings (at least one)')
@@ -217,7 +220,7 @@ class KrcConfig:
         coupling = read_coupling(top.raw('coupling', None), 'coupling', arms)
         faults = read_faults(top.raw('faults', []), 'faults', tuple(a.name for a in arms))
         top.done()
-        return cls(arms, cycle_s, open_delay_s, seed, coupling, quality, limits, faults)
+        return cls(arms, cycle_s, open_delay_s, seed, coupling, quality, limits, faults, realtime_priority)
 
 
 def _read_arm(r: Reader, name: str, index: int) -> ArmConfig:

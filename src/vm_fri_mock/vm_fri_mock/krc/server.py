@@ -40,6 +40,7 @@ import numpy as np
 from vm_fri_mock.fri import FriQuality, FriState
 from vm_fri_mock.krc.config import KrcConfig
 from vm_fri_mock.krc.coupling import ObjectCoupling
+from vm_fri_mock.realtime import make_thread_realtime
 from vm_fri_mock.krc.endpoint import ArmEndpoint
 from vm_fri_mock.krc.faults import FaultInjector, read_faults
 from vm_fri_mock.krc.stats import ArmStats, CycleTiming
@@ -175,6 +176,10 @@ class KrcServer:
 
     def run(self) -> None:
         """The loop (returns when stop() is called). An exception in a cycle is logged, counted and survived."""
+        if self.config.realtime_priority > 0:
+            refused = make_thread_realtime(self.config.realtime_priority)
+            if refused:
+                _LOG.warning('KRC mock thread keeps normal scheduling: %s', refused)
         next_ns = time.monotonic_ns() + self._cycle_ns
         while not self._stop.is_set():
             try:
