@@ -31,9 +31,9 @@ trajectory:
   type: phased                           # deltas in task coordinates (x, y, z) [m]
   phases:
     - {name: approach, duration_s: 1.0}
-    - {name: grasp, duration_s: 2.0, delta: [0.0, 0.0, -0.02]}
+    - {name: grasp, duration_s: 2.0, delta: [0.0, 0.0, -0.025]}   # 5 mm into the 0.28 m row: squeezed
     - {name: hold, duration_s: 6.0}
-    - {name: release, duration_s: 2.0, delta: [0.0, 0.0, 0.02]}
+    - {name: release, duration_s: 2.0, delta: [0.0, 0.0, 0.025]}
     - {name: rest, duration_s: 1.0}
 controller:
   rate_hz: 500
@@ -43,3 +43,37 @@ controller:
   damping: {sigma_threshold: 0.04, damping_max: 0.04}
   nullspace: {rest_gain: 1.0, limit_gain: 5.0}
   limit_margin: 0.1
+# The node suite (vm-launch; schema in vm_control/launch_spec.py). Paths are relative to this file.
+launch:
+  nodes:
+    - name: fri_mock                      # KRC mock for both LWR 4 (joint impedance mode)
+      package: vm_fri_mock
+      executable: vm-fri-mock
+      parameters:
+        arms: [arm1, arm2]
+        cycle_s: 0.002                    # [s] FRI cycle (friOpen(2))
+        arm1: {robot: lwr4, remote_port: 49938, base: {xyz: [0.0, 0.0, 0.6]},
+               q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]}
+        arm2: {robot: lwr4, remote_port: 49939, base: {xyz: [1.5, 0.0, 0.6], rpy: [0.0, 0.0, 3.14159265358979]},
+               q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]}
+        quality: {bad_miss_rate: 0.5}     # tolerate scheduling stalls of this shared 2-core machine
+        realtime_priority: 60             # SCHED_FIFO for the KRC cycle (ignored, with a warning, without root)
+        faults_file: $(config)/params/exp2_faults.yaml
+        coupling: {mode: compression, stiffness_n_m: 2000.0, damping_n_s_m: 50.0, rest_length_m: 0.28}   # 7 objects x 0.04 m
+    - name: fri_bridge
+      namespace: arm1
+      package: vm_fri_mock
+      executable: vm-fri-bridge
+      params_file: ../params/fri_bridge.yaml
+      parameters: {port: 49938, external_decimation: 5, realtime_priority: 50}
+    - name: fri_bridge
+      namespace: arm2
+      package: vm_fri_mock
+      executable: vm-fri-bridge
+      params_file: ../params/fri_bridge.yaml
+      parameters: {port: 49939, external_decimation: 5, realtime_priority: 50}
+    - name: vm_controller
+      package: vm_control
+      executable: vm-controller
+      parameters: {scenario_file: $(scenario)}
+      required: true

@@ -44,3 +44,43 @@ controller:
   damping: {sigma_threshold: 0.04, damping_max: 0.04}
   nullspace: {rest_gain: 1.0, limit_gain: 5.0}                # [1/s]
   limit_margin: 0.1                                           # [rad]
+# The node suite (vm-launch; schema in vm_control/launch_spec.py). Paths are relative to this file.
+launch:
+  nodes:
+    - name: fri_mock                      # KRC mock for both arms (the PA10 speaks FRI here: simulation only)
+      package: vm_fri_mock
+      executable: vm-fri-mock
+      parameters:
+        arms: [arm1, arm2]
+        cycle_s: 0.002                    # [s] FRI cycle (friOpen(2))
+        arm1: {robot: lwr4, remote_port: 49938, base: {xyz: [0.0, 0.0, 0.6]},
+               q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]}
+        arm2: {robot: pa10, remote_port: 49939, base: {xyz: [1.5, 0.0, 0.6], rpy: [0.0, 0.0, 3.14159265358979]},
+               q_init: [0.0054, 0.2713, -0.0062, 1.8487, -0.0011, -0.5492, 0.0026]}
+        quality: {bad_miss_rate: 0.5}     # tolerate scheduling stalls of this shared 2-core machine
+        realtime_priority: 60             # SCHED_FIFO for the KRC cycle (ignored, with a warning, without root)
+    - name: fri_bridge
+      namespace: arm1
+      package: vm_fri_mock
+      executable: vm-fri-bridge
+      params_file: ../params/fri_bridge.yaml
+      parameters: {port: 49938, external_decimation: 5, realtime_priority: 50}
+    - name: fri_bridge
+      namespace: arm2
+      package: vm_fri_mock
+      executable: vm-fri-bridge
+      params_file: ../params/fri_bridge.yaml
+      parameters: {port: 49939, external_decimation: 5, realtime_priority: 50, limits: {robot: pa10}, joint_names: [s1, s2, s3, e1, e2, w1, w2]}
+    - name: base_mock
+      package: vm_fri_mock
+      executable: vm-base-mock
+      params_file: ../params/base_mock.yaml
+      parameters:
+        mode: circle
+        start: {x: 1.5, y: 0.0, theta: 3.14159265358979}
+        circle: {radius: 0.10, period_s: 20.0, center_direction: 1.5707963267949, heading: fixed, ramp_s: 2.0}
+    - name: vm_controller
+      package: vm_control
+      executable: vm-controller
+      parameters: {scenario_file: $(scenario)}
+      required: true
