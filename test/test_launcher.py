@@ -88,7 +88,8 @@ def test_record_topics_expand_table_keys_per_arm(tmp_path):
     assert spec.record.topics == ('/arm1/joint_states', '/arm2/joint_states', '/base/odom', '/vmtest/chatter')
     cmd = launch_spec.record_command(spec, tmp_path / 'bag')
     assert cmd[0] == os.path.join(sys.prefix, 'lib', 'vm_control', 'vm-record')     # ros2 run's place
-    assert cmd[1:] == ['-o', str(tmp_path / 'bag'), '--topics', *spec.record.topics]
+    assert cmd[1:] == ['-o', str(tmp_path / 'bag'), '--custom-data', f'vm.scenario={spec.scenario_path}',
+                       '--topics', *spec.record.topics]
 
 
 def test_other_arm_namespaces_reach_the_table_topics_and_vm_record(tmp_path):
@@ -281,9 +282,20 @@ def test_bad_set_is_one_line_exit_2(sets, message, tmp_path, capsys):
     assert err.count('\n') == 1 and message in err, err
 
 
-def test_scenario_without_launch_section_is_refused(capsys):
-    assert launcher.main([str(CONFIG / 'scenarios' / 'exp1_dual_lwr_wool.yaml')]) == 2
+def test_scenario_without_launch_section_is_refused(tmp_path, capsys):
+    raw = yaml.safe_load((CONFIG / 'scenarios' / 'exp1_dual_lwr_wool.yaml').read_text())
+    del raw['launch']
+    path = tmp_path / 'no_launch.yaml'
+    path.write_text(yaml.safe_dump(raw))
+    assert launcher.main([str(path)]) == 2
     assert 'no launch: section' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('name', ['sim_lwr_pa10_mobile', 'exp1_dual_lwr_wool', 'exp2_dual_lwr_hold'])
+def test_shipped_scenarios_launch_sections_are_valid(name):
+    spec = launch_spec.load_launch(CONFIG / 'scenarios' / f'{name}.yaml')
+    names = {n.name for n in spec.nodes}
+    assert {'fri_mock', 'fri_bridge', 'vm_controller'} <= names
 
 
 def test_set_values_follow_yaml_rules():

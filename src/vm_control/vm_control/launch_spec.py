@@ -255,7 +255,8 @@ def write_params_file(node: NodeSpec, params_dir: str | pathlib.Path) -> str:
 
 def record_command(spec: LaunchSpec, out_dir: str | pathlib.Path,
                    command: Optional[Sequence[str]] = None) -> list[str]:
-    """``<recorder> -o DIR [--topics T...]``; ``command`` overrides the spec's recorder argv prefix.
+    """``<recorder> -o DIR [--custom-data vm.scenario=PATH] [--topics T...]``; ``command`` overrides
+    the spec's recorder argv prefix (the scenario is passed to vm-record only).
 
     Without record topics, vm-record records its table for arms arm1 arm2: other arm namespaces
     of the scenario are passed to it as ``--arms``.
@@ -268,6 +269,8 @@ def record_command(spec: LaunchSpec, out_dir: str | pathlib.Path,
     else:
         prefix = _resolve_cmd(prefix, RECORDER_LABEL, spec.scenario_path.parent)
     cmd = [*prefix, '-o', str(out_dir)]
+    if default:       # the bag names its scenario: vm-plot finds robots and bases from it
+        cmd += ['--custom-data', f'vm.scenario={spec.scenario_path}']
     if spec.record.topics:
         cmd += ['--topics', *spec.record.topics]
     elif default and spec.arms and spec.arms != tuple(DEFAULT_ARMS):
