@@ -88,11 +88,13 @@ def figure_hold(run: RunData, path: pathlib.Path) -> pathlib.Path | None:
     perturbed = run.perturbations.get('arm2')
     if perturbed is not None:
         for i in range(min(4, perturbed.values.shape[1])):
-            axes[1].plot(perturbed.t, perturbed.values[:, i], lw=1.0, label=f'joint {i + 1}')
+            # measured minus commanded joint velocity, smoothed over 20 ms (finite-difference noise)
+            smooth = np.convolve(perturbed.values[:, i], np.ones(10) / 10, mode='same')
+            axes[1].plot(perturbed.t, smooth, lw=1.0, label=f'joint {i + 1}')
         axes[1].legend(fontsize=7, ncol=4)
     else:
         axes[1].text(0.5, 0.5, 'no perturbation recorded', ha='center', va='center', transform=axes[1].transAxes)
-    axes[1].set_ylabel('perturbation arm 2 [rad/s]')
+    axes[1].set_ylabel('arm 2: measured - commanded\njoint velocity [rad/s]')
     for arm, wrench in sorted(run.wrenches.items()):
         axes[2].plot(wrench.t, np.linalg.norm(wrench.values[:, :3], axis=1), lw=1.0, label=f'|F| {arm}')
     if run.wrenches:

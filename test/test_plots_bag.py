@@ -1,0 +1,79 @@
+"""vm-plot on a bag: time series decoded from the recorded topics, metrics recomputed from them."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+
+from conftest import CONFIG
+from vm_control import plots
+from vm_control.bag import BagWriter
+from vm_control.run_data_bag import run_from_bag
+from vm_msgs_py.conversions import arrays_to_joint_state, float64_array_to_msg, matrix_to_pose_stamped
+from vm_msgs_py.schemas import trim_cdr
+from vm_msgs_py.topics import topic_name
+
+EXP2 = CONFIG / 'scenarios' / 'exp2_dual_lwr_hold.yaml'
+LWR = ['a1', 'a2', 'e1', 'a3', 'a4', 'a5', 'a6']
+Q = [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]
+TASK_OFFSET = 0.002           # [m] the response lags the reference by this along z
+
+
+def _write(w: BagWriter, key: str, arm: str | None, msg_type: str, msg, t_ns: int) -> None:
+    name = topic_name(key, arm) if arm else topic_name(key)
+    if name not in w.topic_counts:
+        w.add_topic(name, msg_type)
+    w.write(name, trim_cdr(msg_type, serialize_message(msg)), t_ns)
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp('bags') / 'run'
+    t0 = 1_700_000_000_000_000_000
+    with BagWriter(path, custom_data={'vm.scenario': str(EXP2)}) as w:
+        for k in range(500):                      # 5 s at 100 Hz
+            t_ns = t0 + k * 10_000_000
+            z = 0.30 - 0.02 * min(k / 200, 1.0)
+            _write(w, 'mechanism_reference', None, 'sensor_msgs/msg/JointState',
+                   arrays_to_joint_state(['x', 'y', 'z'], [0.0, 0.0, z], stamp_ns=t_ns), t_ns)
+            _write(w, 'mechanism_actual', None, 'sensor_msgs/msg/JointState',
+                   arrays_to_joint_state(['x', 'y', 'z'], [0.0, 0.0, z + TASK_OFFSET], stamp_ns=t_ns), t_ns)
+            T = np.eye(4)
+            T[:3, 3] = (1.5, 0.0, 0.0)
+            _write(w, 'closure_reference', None, 'geometry_msgs/msg/PoseStamped',
+                   matrix_to_pose_stamped(T, 'arm1_base', t_ns), t_ns)
+            T[0, 3] += 0.0005
+            _write(w, 'closure_actual', None, 'geometry_msgs/msg/PoseStamped',
+                   matrix_to_pose_stamped(T, 'arm1_base', t_ns), t_ns)
+            _write(w, 'controller_errors', None, 'std_msgs/msg/Float64MultiArray',
+                   float64_array_to_msg(np.array([TASK_OFFSET, 0.0005, 0.001, 0.2, 0.0, 5e-5, 0.0, 0.0]),
+                                        labels=('errors',)), t_ns)
+            for arm in ('arm1', 'arm2'):
+                _write(w, 'joint_states', arm, 'sensor_msgs/msg/JointState',
+                       arrays_to_joint_state(LWR, Q, np.full(7, 0.01), stamp_ns=t_ns), t_ns)
+                _write(w, 'velocity_commands', arm, 'std_msgs/msg/Float64MultiArray',
+                       float64_array_to_msg(np.zeros(7)), t_ns)
+    return path
+
+
+def test_run_from_bag_decodes_every_series(bag):
+    run = run_from_bag(bag)
+    assert run.scenario_path == str(EXP2)
+    assert len(run.mechanism_reference) == 500 and run.mechanism_reference.names == ['x', 'y', 'z']
+    assert run.joints['arm1'].names == LWR and run.joints['arm2'].values.shape == (500, 7)
+    assert run.topic_rates_hz[topic_name('joint_states', 'arm1')] == pytest.approx(100.0, rel=1e-6)
+    # measured 0.01 rad/s, commanded 0: the perturbation seen on arm 2
+    np.testing.assert_allclose(run.perturbations['arm2'].values, 0.01)
+
+
+def test_vm_plot_on_a_bag_writes_figures_and_recomputed_metrics(bag, tmp_path):
+    assert plots.main([str(bag), '--out', str(tmp_path)]) == 0
+    for name in ('base_motion.png', 'task.png', 'hold.png', 'snapshots.png'):   # snapshots: scenario from the bag
+        assert (tmp_path / name).read_bytes()[:4] == b'\x89PNG'
+    m = json.loads((tmp_path / 'metrics.json').read_text())
+    assert m['task_rms_m'] == pytest.approx(TASK_OFFSET, rel=1e-6)
+    assert m['closure_max_m'] == pytest.approx(0.0005, rel=1e-6)
+    assert m['topic_counts'][topic_name('velocity_commands', 'arm2')] == 500
