@@ -104,7 +104,7 @@ def test_phased_scenario_fills_holds_with_zeros() -> None:
     assert isinstance(sc.trajectory, PhasedMotion) and sc.mobile_base is None
     assert [p.name for p in sc.trajectory.phases] == ['approach', 'grasp', 'hold', 'release', 'rest']
     np.testing.assert_array_equal(sc.trajectory.phases[0].delta, np.zeros(3))
-    np.testing.assert_allclose(sc.trajectory.phases[1].delta, [0.0, 0.0, -0.02])
+    np.testing.assert_allclose(sc.trajectory.phases[1].delta, [0.0, 0.0, -0.025])
 
 
 def test_round_trip_of_the_sim_yaml_loads_the_same(tmp_path) -> None:
