@@ -21,6 +21,8 @@ from __future__ import annotations
 import argparse
 import collections
 import ctypes
+import json
+import pathlib
 import shlex
 import shutil
 import signal
@@ -40,6 +42,7 @@ PROG = 'vm-launch'
 RECORDER_STARTUP_S = 2.0       # [s] at most, waiting for the recorder's first output line before the nodes
 LAST_LINES = 15                # lines of output kept per child for the death report
 _POLL_S = 0.05
+PROGRESS_PERIOD_S = 10.0       # [s] how often a running launch says how far it is
 _PR_SET_PDEATHSIG = 1
 
 
@@ -216,11 +219,18 @@ class Supervisor:
                 if self.stop_reason is not None:
                     break
                 self.spawn(label, cmd, required)
-            deadline = None if duration_s is None else time.monotonic() + duration_s
+            start = time.monotonic()
+            deadline = None if duration_s is None else start + duration_s
+            next_progress = start + PROGRESS_PERIOD_S
             while self.stop_reason is None:
                 self.reap()
-                if deadline is not None and time.monotonic() >= deadline and self.stop_reason is None:
+                now = time.monotonic()
+                if deadline is not None and now >= deadline and self.stop_reason is None:
                     self.stop_reason = f'--duration {duration_s:g} s elapsed'
+                elif now >= next_progress:
+                    total = f' of {duration_s:g}' if duration_s is not None else ''
+                    self.log(f'running: {now - start:.0f}{total} s, {len(self.children)} processes')
+                    next_progress += PROGRESS_PERIOD_S
                 time.sleep(_POLL_S)
             self.log(f'stopping: {self.stop_reason}')
         finally:
@@ -323,10 +333,32 @@ def main(argv: Optional[list[str]] = None) -> int:
             params_dir = None
             return 0
         ensure_localhost_discovery()
-        return Supervisor(args.sigterm_timeout, args.sigkill_timeout).run(nodes, record_cmd, args.duration)
+        code = Supervisor(args.sigterm_timeout, args.sigkill_timeout).run(nodes, record_cmd, args.duration)
+        if args.record and not args.record_command:
+            _summarize(pathlib.Path(args.record), spec.scenario_path)
+        return code
     finally:
         if params_dir is not None:
             shutil.rmtree(params_dir, ignore_errors=True)
+
+
+def _summarize(bag: pathlib.Path, scenario_path: pathlib.Path) -> None:
+    """Plots and metrics of the recorded run, and a summary (errors, FRI link, safety stops)."""
+    from vm_control.plots import summary, write_all
+    from vm_control.run_data_bag import run_from_bag
+    from vm_control.scenario import load_scenario
+    try:
+        run = run_from_bag(bag)
+        written = write_all(run, load_scenario(scenario_path), bag / 'plots')
+        metrics = json.loads((bag / 'plots' / 'metrics.json').read_text())
+    except (VmError, OSError, ValueError) as exc:
+        print(f'[{PROG}] no summary of {bag}: {_one_line(exc)}')
+        return
+    print(f'[{PROG}] summary of {run.name}:')
+    for line in summary(metrics):
+        print(f'[{PROG}]   {line}')
+    print(f'[{PROG}] bag: {bag}')
+    print(f'[{PROG}] plots: {", ".join(str(p) for p in written)}')
 
 
 if __name__ == '__main__':

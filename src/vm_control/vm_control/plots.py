@@ -182,9 +182,48 @@ def metrics(run: RunData) -> dict:
     if run.errors is not None and run.errors.values.shape[1] >= 3:
         out['closure_max_rad'] = float(run.errors.values[:, 2].max())
         out['min_singular_value'] = float(run.errors.values[:, 3].min())
+    if run.errors is not None and run.errors.values.shape[1] >= 8:
+        out['safety_stops'] = int(run.errors.values[:, 6].max())
+        out['rejected_inputs'] = int(run.errors.values[:, 7].max())
+    for arm, status in sorted(run.fri_status.items()):
+        try:
+            measurements, answers = int(status['measurements']), int(status['answers'])
+        except (KeyError, ValueError):
+            continue
+        out.setdefault('fri', {})[arm] = {
+            'measurements': measurements, 'answers': answers,
+            'answered_fraction': answers / measurements if measurements else None,
+            'krc_answer_rate': _number(status.get('krc_answer_rate')),
+            'krc_miss_counter': _number(status.get('krc_miss_counter')),
+            'command_drops': int(_number(status.get('command_drops')) or 0)}
     out['topic_counts'] = dict(run.topic_counts)
     out['topic_rates_hz'] = {k: round(v, 2) for k, v in run.topic_rates_hz.items()}
     return out
+
+
+def _number(text: str | None) -> float | None:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return None
+
+
+def summary(m: dict) -> list[str]:
+    """A few lines a user reads at the end of a run: errors, FRI link, safety stops."""
+    lines = []
+    if 'task_rms_m' in m:
+        lines.append(f"task error: RMS {m['task_rms_m'] * 1e3:.3f} mm, max {m['task_max_m'] * 1e3:.3f} mm "
+                     f"(after {SETTLE_S:g} s)")
+    if 'closure_max_m' in m:
+        rad = f", {m['closure_max_rad']:.2e} rad" if 'closure_max_rad' in m else ''
+        lines.append(f"closure error: max {m['closure_max_m'] * 1e3:.3f} mm{rad}")
+    for arm, f in sorted(m.get('fri', {}).items()):
+        rate = f", KRC answer rate {f['krc_answer_rate']:.3f}" if f.get('krc_answer_rate') is not None else ''
+        lines.append(f"FRI {arm}: {f['answers']}/{f['measurements']} measurements answered{rate}, "
+                     f"{f['command_drops']} drops out of command mode")
+    if 'safety_stops' in m:
+        lines.append(f"safety stops: {m['safety_stops']}, rejected inputs: {m['rejected_inputs']}")
+    return lines
 
 
 def _save(fig, path: pathlib.Path) -> pathlib.Path:
@@ -192,6 +231,16 @@ def _save(fig, path: pathlib.Path) -> pathlib.Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def write_all(run: RunData, scenario, out: pathlib.Path) -> list[pathlib.Path]:
+    """Every figure the run has data for, and metrics.json, into ``out``; the paths written."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = [p for p in (figure_base_motion(run, out / 'base_motion.png'), figure_task(run, out / 'task.png'),
+                           figure_hold(run, out / 'hold.png'),
+                           figure_snapshots(run, scenario, out / 'snapshots.png')) if p is not None]
+    (out / 'metrics.json').write_text(json.dumps(metrics(run), indent=2) + '\n')
+    return written + [out / 'metrics.json']
 
 
 def load_run(path: pathlib.Path) -> RunData:
@@ -219,15 +268,11 @@ def main(argv: list[str] | None = None) -> int:
         if scenario_path:
             from vm_control.scenario import load_scenario
             scenario = load_scenario(scenario_path)
-        out.mkdir(parents=True, exist_ok=True)
-        written = [p for p in (figure_base_motion(run, out / 'base_motion.png'), figure_task(run, out / 'task.png'),
-                               figure_hold(run, out / 'hold.png'),
-                               figure_snapshots(run, scenario, out / 'snapshots.png')) if p is not None]
-        (out / 'metrics.json').write_text(json.dumps(metrics(run), indent=2) + '\n')
+        written = write_all(run, scenario, out)
     except (VmError, OSError) as exc:
         print(f'vm-plot: error: {exc}', file=sys.stderr)
         return 2
-    for p in written + [out / 'metrics.json']:
+    for p in written:
         print(f'wrote {p}')
     return 0
 

@@ -51,6 +51,7 @@ class RunData:
     base_odom: Series | None = None                                  # x y theta
     errors: Series | None = None                                     # /vm_controller/errors
     perturbations: dict[str, Series] = field(default_factory=dict)   # arm -> injected joint velocity
+    fri_status: dict[str, dict[str, str]] = field(default_factory=dict)   # arm -> last FRI status values
     topic_counts: dict[str, int] = field(default_factory=dict)
     topic_rates_hz: dict[str, float] = field(default_factory=dict)
 

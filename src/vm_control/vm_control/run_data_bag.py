@@ -92,6 +92,9 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
             w = [[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
                   m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z] for _, m in samples[wrench]]
             run.wrenches[arm] = Series(times(wrench), np.array(w), ['fx', 'fy', 'fz', 'tx', 'ty', 'tz'])
+        status = topic_name('fri_status', arm)
+        if samples.get(status) and samples[status][-1][1].status:
+            run.fri_status[arm] = {kv.key: kv.value for kv in samples[status][-1][1].status[0].values}
         torques = topic_name('external_joint_torques', arm)
         if samples.get(torques):
             run.external_torques[arm] = Series(times(torques), np.array([list(m.effort) for _, m in samples[torques]]))
