@@ -113,6 +113,8 @@ CONTROLLER_ERROR_FIELDS: tuple[tuple[str, str], ...] = (
     ('min_singular_value', '1'),
     ('damping', '1'),
     ('step_time', 's'),
+    ('safety_stops', '1'),
+    ('rejected_inputs', '1'),
 )
 
 _ARM = 'FRI bridge (vm_fri_mock, one per arm)'
@@ -150,15 +152,16 @@ TOPICS: tuple[TopicSpec, ...] = (
               'base frame. The reference of the closure rows when arm 2 rides on the base. '
               'QoS latest, as joint_states.'),
     TopicSpec('base_cmd_vel', '/base/cmd_vel', 'geometry_msgs/msg/Twist', 'latest',
-              'base trajectory driver (vm_control)', (_BASE, _PLOTS),
+              'a user or planner (optional; the base mock drives its own circle by default)', (_BASE, _PLOTS),
               'Base velocity command [m/s, rad/s] in the base frame. QoS latest: only the '
               'newest command may drive the base.'),
     TopicSpec('mechanism_reference', '/vm_controller/mechanism_reference',
               'sensor_msgs/msg/JointState', 'default', _CTRL, (_PLOTS,),
-              'Reference of the virtual-mechanism joints q0 [m or rad] and dq0 [m/s or rad/s].'),
+              'Reference of the virtual-mechanism task coordinates x0 (for the joints task: q0) [m or rad].'),
     TopicSpec('mechanism_actual', '/vm_controller/mechanism_actual',
               'sensor_msgs/msg/JointState', 'default', _CTRL, (_PLOTS,),
-              'Virtual-mechanism joints q0 as integrated by the controller, and dq0.'),
+              'Response: the task coordinates x0 implied by the measured arms and the closure '
+              'reference (what the object really does) [m or rad].'),
     TopicSpec('closure_reference', '/vm_controller/closure_reference',
               'geometry_msgs/msg/PoseStamped', 'default', _CTRL, (_PLOTS,),
               'Reference pose of base 2 in base 1 (frame_id: base of arm 1) [m, quaternion].'),
