@@ -95,7 +95,7 @@ def declare_and_build(node: Node) -> ControllerSetup:
         'stale_cycles': (param('stale_cycles', 3), lambda v: v >= 1, 'an integer >= 1 [controller cycles]'),
         'resume_ramp_s': (param('resume_ramp_s', 0.5), lambda v: 0.0 <= v <= 10.0, '0 to 10 [s]'),
         'odom_timeout_s': (param('odom_timeout_s', 0.1), lambda v: 0.0 < v <= 5.0, '> 0 and <= 5 [s]'),
-        'state_divider': (param('state_divider', 5), lambda v: v >= 1, 'an integer >= 1 [ticks]'),
+        'state_divider': (param('state_divider', 10), lambda v: v >= 1, 'an integer >= 1 [ticks]'),
     }
     for name, (value, ok, expected) in checks.items():
         if not ok(value):
