@@ -36,9 +36,9 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-
 from vm_msgs_py.env import ensure_localhost_discovery
 from vm_msgs_py.errors import VmMsgsError
+from vm_msgs_py.node_runner import split_ros_args
 from vm_msgs_py.topics import msg_class, qos_from_rosbag2_dict, qos_profile
 
 from .bag import BagError, BagReader, ReadIssue
@@ -232,22 +232,6 @@ def _remaps(items: Sequence[str]) -> dict[str, str]:
     return out
 
 
-def _split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
-    """(own arguments, ``--ros-args ...`` part for rclpy). ``FROM:=TO`` outside --ros-args
-    stays ours (rcl would take it for a deprecated remap rule)."""
-    own: list[str] = []
-    ros: list[str] = []
-    inside = False
-    for arg in argv:
-        if arg == '--ros-args':
-            inside = True
-        elif inside and arg == '--':
-            inside = False
-            continue
-        (ros if inside else own).append(arg)
-    return own, ros
-
-
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='vm-play', description='Republish a rosbag2 MCAP bag (or a '
                                 'bare .mcap) with its recorded timing, as `ros2 bag play`.')
@@ -273,7 +257,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    own, ros_args = _split_ros_args(argv)
+    own, ros_args = split_ros_args(argv)
     args = _parser().parse_args(own)
     say = lambda line: print(line, flush=True)  # noqa: E731
     warn = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731

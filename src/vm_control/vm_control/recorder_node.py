@@ -39,9 +39,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
-
 from vm_msgs_py.env import ensure_localhost_discovery
 from vm_msgs_py.errors import VmMsgsError
+from vm_msgs_py.node_runner import split_ros_args
 from vm_msgs_py.topics import DEFAULT_ARMS, QOS_KINDS, msg_class, resolve_topics
 
 from .bag import BagError, BagWriter
@@ -247,22 +247,6 @@ def _adapted_qos(pubs: list[Any], msg_type: str) -> tuple[ReliabilityPolicy, Dur
             DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
-def _split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
-    """(own arguments, ``--ros-args ...`` part for rclpy). ``FROM:=TO`` outside --ros-args
-    stays ours (rcl would take it for a deprecated remap rule)."""
-    own: list[str] = []
-    ros: list[str] = []
-    inside = False
-    for arg in argv:
-        if arg == '--ros-args':
-            inside = True
-        elif inside and arg == '--':
-            inside = False
-            continue
-        (ros if inside else own).append(arg)
-    return own, ros
-
-
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='vm-record', description='Record topics into a rosbag2 directory with MCAP storage '
@@ -303,7 +287,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    own, ros_args = _split_ros_args(argv)
+    own, ros_args = split_ros_args(argv)
     args = _parser().parse_args(own)
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):

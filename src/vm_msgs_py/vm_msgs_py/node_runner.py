@@ -16,12 +16,28 @@ import threading
 from typing import Callable, Sequence
 
 import rclpy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from vm_msgs_py.env import ensure_localhost_discovery
+
+
+def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(own arguments, ``--ros-args ...`` part for rclpy). ``FROM:=TO`` outside --ros-args
+    stays ours (rcl would take it for a deprecated remap rule)."""
+    own: list[str] = []
+    ros: list[str] = []
+    inside = False
+    for arg in argv:
+        if arg == '--ros-args':
+            inside = True
+        elif inside and arg == '--':
+            inside = False
+            continue
+        (ros if inside else own).append(arg)
+    return own, ros
 
 
 def spin(node: Node, stop: threading.Event | None = None) -> None:
