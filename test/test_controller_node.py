@@ -190,3 +190,30 @@ def test_missing_scenario_file_parameter_is_an_error():
             ControllerNode(context=context)
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_integer_values_of_float_parameters_are_taken():
+    """`--set vm_controller.gains.task_kp:=10` or `rate_hz: 250` in a params file: YAML gives ints."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = None
+    try:
+        overrides = [Parameter('scenario_file', value=str(EXP1)), Parameter('gains.task_kp', value=10),
+                     Parameter('rate_hz', value=250), Parameter('weights', value=[1] * 17)]
+        node = ControllerNode(context=context, parameter_overrides=overrides)
+        assert node.setup.rate_hz == 250.0 and node.setup.scenario.controller.gains.task_kp == 10.0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_string_for_a_float_parameter_is_refused():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        overrides = [Parameter('scenario_file', value=str(EXP1)), Parameter('gains.task_kp', value='fast')]
+        with pytest.raises(ConfigError, match='gains.task_kp: expected a number'):
+            ControllerNode(context=context, parameter_overrides=overrides)
+    finally:
+        rclpy.try_shutdown(context=context)
