@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -19,6 +19,7 @@ from vm_control.errors import ConfigError
 from vm_control.frames import inverse
 from vm_control.ik import DampingSettings
 from vm_control.scenario import Scenario, load_scenario
+from vm_msgs_py.params import declare
 
 
 @dataclass
@@ -61,19 +62,6 @@ class ControllerSetup:
         return inverse(T_w_b1) @ T_w_mount, np.concatenate([R_b1_w @ v_mount, R_b1_w @ w_w])
 
 
-def _as_float(name: str, value, list_expected: bool):
-    """float (or list of floats) from a ROS parameter value that may be int or double."""
-    def number(v):
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(f'parameter {name}: expected a number, got {v!r}')
-        return float(v)
-    if list_expected:
-        if not isinstance(value, (list, tuple)) and not hasattr(value, 'tolist'):
-            raise ConfigError(f'parameter {name}: expected a list of numbers, got {value!r}')
-        return [number(v) for v in (value.tolist() if hasattr(value, 'tolist') else value)]
-    return number(value)
-
-
 def declare_and_build(node: Node) -> ControllerSetup:
     """Declare every parameter, read them, build the controller.
 
@@ -87,11 +75,10 @@ def declare_and_build(node: Node) -> ControllerSetup:
     c = sc.controller
 
     def param(name: str, default):
-        """A parameter typed by its default; a float also takes an integer (YAML reads 10 as int)."""
-        if isinstance(default, float) or (isinstance(default, list) and default and isinstance(default[0], float)):
-            value = node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
-            return _as_float(name, value, list_expected=isinstance(default, list))
-        return node.declare_parameter(name, default).value
+        try:
+            return declare(node, name, default)
+        except InvalidParameterValueException as exc:
+            raise ConfigError(f'parameter {exc.args[-1] if exc.args else exc}') from exc
 
     weights = np.asarray(param('weights', c.weights.tolist()), dtype=float)
     try:

@@ -21,6 +21,7 @@ from vm_control.errors import ConfigError
 from vm_control.trajectories import BaseCircle
 from vm_msgs_py.conversions import se3_twist_to_odometry
 from vm_msgs_py.node_runner import run_node
+from vm_msgs_py.params import declare
 from vm_msgs_py.topics import msg_class, qos_profile, topic_spec
 
 from vm_fri_mock.base_mock import BaseConfigError, BaseLimits, BaseMock, OdomNoise
@@ -40,7 +41,7 @@ class BaseMockNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('base_mock', **kwargs)
-        p = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
+        p = lambda name, default: declare(self, name, default)  # noqa: E731
         rate_hz = p('rate_hz', 100.0)
         self.frame_id, self.child_frame_id = p('frame_id', 'odom'), p('child_frame_id', 'base_link')
         circle_args = dict(radius=p('circle.radius', 0.1), period_s=p('circle.period_s', 30.0),

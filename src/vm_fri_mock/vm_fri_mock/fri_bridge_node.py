@@ -38,6 +38,7 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from vm_msgs_py.conversions import msg_to_float64_array
 from vm_msgs_py.node_runner import run_node
+from vm_msgs_py.params import declare
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.topics import msg_class, qos_profile, topic_spec
 
@@ -125,7 +126,9 @@ class FriBridgeNode(Node):
             f'auto_command {config["auto_command"]}, compliance {"on" if policy else "off"}')
 
     def _param(self, name: str, default: object, descriptor: ParameterDescriptor | None = None) -> object:
-        return self.declare_parameter(name, default, descriptor).value
+        if descriptor is _NUMBERS:          # 1 or 7 numbers, checked by the caller
+            return self.declare_parameter(name, default, descriptor).value
+        return declare(self, name, default, descriptor)
 
     @staticmethod
     def _checked(make, *args, **kwargs):

@@ -37,6 +37,7 @@ from vm_fri_mock.krc import KrcConfig, KrcConfigError, KrcServer
 from vm_fri_mock.krc.config import ARM_DEFAULTS, TOP_DEFAULTS, QualityConfig, default_remote_port
 from vm_fri_mock.krc.coupling import COUPLING_DEFAULTS
 from vm_msgs_py.node_runner import run_node
+from vm_msgs_py.params import declare
 from vm_msgs_py.topics import qos_profile
 
 _LEVEL = {FriQuality.PERFECT: DiagnosticStatus.OK, FriQuality.OK: DiagnosticStatus.OK,
@@ -92,7 +93,7 @@ class KrcMockNode(Node):
         self.server.start()
 
     def _param(self, name: str, default):
-        return self.declare_parameter(name, default).value
+        return declare(self, name, default)
 
     def _faults(self, path: str, key: str) -> list:
         if not path:

@@ -1,0 +1,52 @@
+"""vm_msgs_py.params.declare: float parameters take YAML integers; wrong kinds are refused by name."""
+
+from __future__ import annotations
+
+import pytest
+import rclpy
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.parameter import Parameter
+
+from vm_msgs_py.params import declare
+
+
+@pytest.fixture
+def make_node():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    nodes = []
+
+    def make(**overrides):
+        nodes.append(rclpy.create_node('p', context=context,
+                                       parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]))
+        return nodes[-1]
+    yield make
+    for n in nodes:
+        n.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def test_integer_for_a_float_becomes_a_float(make_node):
+    node = make_node(timeout_s=1, gains=[1, 2])
+    value = declare(node, 'timeout_s', 0.05)
+    assert value == 1.0 and isinstance(value, float)
+    assert declare(node, 'gains', [0.5, 0.5]) == [1.0, 2.0]
+
+
+def test_defaults_and_other_types_unchanged(make_node):
+    node = make_node()
+    assert declare(node, 'timeout_s', 0.05) == 0.05
+    assert declare(node, 'port', 49938) == 49938
+    assert declare(node, 'name', 'arm1') == 'arm1'
+
+
+def test_a_string_for_a_float_is_refused_by_name(make_node):
+    node = make_node(timeout_s='soon')
+    with pytest.raises(InvalidParameterValueException, match='timeout_s: expected a number'):
+        declare(node, 'timeout_s', 0.05)
+
+
+def test_an_integer_parameter_still_refuses_a_float(make_node):
+    node = make_node(port=1.5)
+    with pytest.raises(Exception, match='port'):
+        declare(node, 'port', 49938)
