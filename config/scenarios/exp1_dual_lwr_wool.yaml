@@ -61,7 +61,7 @@ launch:
       package: vm_fri_mock
       executable: vm-fri-bridge
       params_file: ../params/fri_bridge.yaml
-      parameters: {port: 49938, external_decimation: 5, realtime_priority: 50, compliance: {enabled: true}}
+      parameters: {port: 49938, external_decimation: 5, realtime_priority: 50, compliance: {enabled: true, low_stiffness: [300.0]}}
     - name: fri_bridge
       namespace: arm2
       package: vm_fri_mock

@@ -24,7 +24,10 @@ The answer (FRI rules of shared/fri/FRI_LAYOUT.md):
   (the mirror), and the :class:`~vm_fri_mock.bridge.command_guard.CommandGuard` is synced to it,
   so the first command-mode cycle starts where the KRC stands (no jump at MON -> CMD);
 * command mode: the guard integrates the newest velocity command with
-  ``msr.intf.desired_cmd_sample_time`` (watchdog, clamps, <= dq_max * dt per cycle);
+  ``msr.intf.desired_cmd_sample_time`` (watchdog, clamps, <= dq_max * dt per cycle), once per
+  measurement: a duplicated or overtaken one (send_seq_count not newer than the last) is answered
+  with the same position again (the KRC ignores a second answer, so a second step would make the
+  next command jump two cycles' worth);
 * flags JNTPOS|JNTSTIFF|JNTDAMP|JNTTRQ (0x35) for joint impedance, JNTPOS alone when the KRC
   reports FRI_CTRL_POSITION; latched while in command mode (flags may change only in MON);
   stiffness from the :class:`~vm_fri_mock.bridge.compliance.CompliancePolicy` (or nominal),
@@ -268,6 +271,7 @@ class FriRemote:
         self._dq_msr: Optional[np.ndarray] = None
         self._q_prev: Optional[np.ndarray] = None
         self._seq_prev = 0
+        self._stepped_seq: Optional[int] = None   # send_seq_count of the last measurement synced / stepped for
         self._latency_ns = np.zeros(_RING)
         self._recv_mono_ns = np.zeros(_RING)
         self._ring_i = 0
@@ -414,12 +418,17 @@ class FriRemote:
         if not 0.0 < dt <= _MAX_DT_S:
             dt = intf.desired_msr_sample_time if 0.0 < intf.desired_msr_sample_time <= _MAX_DT_S else 0.0
             self.bad_cycle_time += 1
-        guard = self.guard
+        guard, seq = self.guard, msr.head.send_seq_count
         if not command_mode:
             q_cmd = guard.sync(mirror)
+            self._stepped_seq = seq
             if state != FriState.CMD:   # flags may change in monitor mode only
                 cmd.cmd.cmd_flags = JNT_POS_FLAGS if control == FriControl.POSITION else JNT_IMP_FLAGS
+        elif (guard.q is not None and self._stepped_seq is not None
+              and not 0 < (seq - self._stepped_seq) & 0xFFFF < 0x8000):
+            q_cmd = guard.q             # a duplicated or overtaken measurement: the same command, no second step
         else:
+            self._stepped_seq = seq
             if guard.q is None:         # started while the KRC is already commanding: take over in place
                 guard.sync(mirror)
             command = self._command

@@ -1,0 +1,222 @@
+"""Integration, multi-process: ``vm-launch`` runs the paper's simulation scenario (KRC mock, two FRI
+bridges, base mock, controller, recorder: one process each, full rates) for 15 s with free FRI ports;
+the bag it records is read back with the ``rosbags`` library and checked (topics and types, rates,
+the controller's errors recomputed from the recorded joint states), replayed with ``vm-play`` into a
+fresh ``vm-controller`` (which re-controls the recorded run offline), and plotted with ``vm-plot``.
+
+One vm-launch run is shared by the tests of this module. Rates are checked in a loose band (>= 50 % of
+500 Hz) and printed; nothing is timed; run with -s to see the figures.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from integration_support import (CLOSURE_M, CLOSURE_RAD, STOPS, TASK, SCENARIOS, Probe, cli_sets, free_udp_ports,
+                                 port_sets, rms)
+from node_fixtures import LAUNCH_TIMEOUT_MARGIN_S, vm_launch_command, wait_for
+from vm_control import launch_spec
+from vm_control.frames import orientation_error
+from vm_control.scenario import load_scenario
+from vm_msgs_py.conversions import quaternion_to_rotation
+from vm_msgs_py.topics import topic_name, topic_spec
+
+SCENARIO = 'sim_lwr_pa10_mobile'
+DURATION_S = 15.0
+RATE_HZ = 500.0
+MIN_RATE_FRACTION = {'joint_states': 0.5,        # the bridges: one per FRI measurement (2 ms)
+                     'velocity_commands': 0.4}   # the controller's timer: ~55 % of 500 Hz measured here
+BIN = Path(sys.executable).parent
+PER_ARM = ('joint_states', 'velocity_commands', 'fri_status', 'external_joint_torques', 'external_wrench')
+CONTROLLER = ('mechanism_reference', 'mechanism_actual', 'closure_reference', 'closure_actual', 'controller_errors')
+REPLAY_TOPICS = [topic_name('joint_states', 'arm1'), topic_name('joint_states', 'arm2'),
+                 topic_name('fri_status', 'arm1'), topic_name('fri_status', 'arm2'), topic_name('base_odom')]
+
+pytestmark = pytest.mark.slow      # seconds of real motion per test (still in the default run)
+
+
+@pytest.fixture(scope='module')
+def launched(tmp_path_factory, ros_domain_id):
+    """One vm-launch --record run of the scenario; (bag directory, output)."""
+    out = tmp_path_factory.mktemp('launch')
+    p1, p2 = free_udp_ports(2)
+    bag = out / 'bag'
+    cmd = [*vm_launch_command(), str(SCENARIOS[SCENARIO]), '--duration', f'{DURATION_S:g}', '--record', str(bag),
+           *cli_sets(port_sets(p1, p2))]
+    done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          timeout=DURATION_S + LAUNCH_TIMEOUT_MARGIN_S)
+    print('\n[vm-launch] ' + '\n[vm-launch] '.join(line for line in done.stdout.splitlines()
+                                                    if line.startswith('[vm-launch]   ')))
+    assert done.returncode == 0, done.stdout[-5000:]
+    return bag, done.stdout
+
+
+@pytest.fixture(scope='module')
+def recorded(launched):
+    """The bag read back with rosbags: {topic: (type, [(log_time_ns, message), ...])}."""
+    bag, _ = launched
+    topics: dict[str, tuple[str, list]] = {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for c in reader.connections:
+            topics[c.topic] = (c.msgtype, [])
+        for c, t_ns, raw in reader.messages():
+            topics[c.topic][1].append((t_ns, reader.deserialize(raw, c.msgtype)))
+    return topics
+
+
+def expected_topics() -> dict[str, str]:
+    names = {topic_name(key, arm): topic_spec(key).msg_type for key in PER_ARM for arm in ('arm1', 'arm2')}
+    names.update({topic_name(key): topic_spec(key).msg_type for key in (*CONTROLLER, 'base_odom')})
+    return names
+
+
+def times_s(items: list) -> np.ndarray:
+    return np.array([t for t, _ in items], dtype=np.int64) * 1e-9
+
+
+def pose_matrix(pose) -> np.ndarray:
+    T = np.eye(4)
+    o = pose.orientation
+    T[:3, :3] = quaternion_to_rotation(o.x, o.y, o.z, o.w)
+    T[:3, 3] = (pose.position.x, pose.position.y, pose.position.z)
+    return T
+
+
+def test_bag_holds_the_suites_topics_at_sane_rates(recorded):
+    for name, msg_type in expected_topics().items():
+        assert name in recorded, f'{name} missing from the bag (has {sorted(recorded)})'
+        assert recorded[name][0] == msg_type, (name, recorded[name][0])
+        assert recorded[name][1], f'{name}: no messages'
+    rates = {}
+    for key, arm in ((k, a) for k in MIN_RATE_FRACTION for a in ('arm1', 'arm2')):
+        name = topic_name(key, arm)
+        t = times_s(recorded[name][1])
+        # the central part of the run: from 1 s after the first to 1 s before the last message
+        t = t[(t > t[0] + 1.0) & (t < t[-1] - 1.0)]
+        rates[name] = (key, (len(t) - 1) / (t[-1] - t[0]))
+    print('\n[rates, Hz] ' + ', '.join(f'{name} {rate:.1f}' for name, (_, rate) in rates.items()))
+    for name, (key, rate) in rates.items():
+        assert rate >= MIN_RATE_FRACTION[key] * RATE_HZ, f'{name}: {rate:.1f} Hz'
+    odom = times_s(recorded[topic_name('base_odom')][1])
+    print(f'[rates, Hz] /base/odom {(len(odom) - 1) / (odom[-1] - odom[0]):.1f}, messages per topic: '
+          + ', '.join(f'{n} {len(v)}' for n, (_, v) in sorted(recorded.items())))
+
+
+def test_errors_recomputed_from_the_joint_states_agree_with_the_controllers(recorded):
+    sc = load_scenario(SCENARIOS[SCENARIO])
+    vr, controller = sc.virtual_robot, sc.make_controller()
+    errors = recorded[topic_name('controller_errors')][1]
+    refs = recorded[topic_name('closure_reference')][1]
+    actuals = recorded[topic_name('closure_actual')][1]
+    tasks = recorded[topic_name('mechanism_reference')][1]
+    t_ref, t_act, t_task = (np.array([t for t, _ in s], dtype=np.int64) for s in (refs, actuals, tasks))
+    joints = {arm: recorded[topic_name('joint_states', arm)][1] for arm in ('arm1', 'arm2')}
+    t_js = {arm: np.array([t for t, _ in s], dtype=np.int64) for arm, s in joints.items()}
+    published, recomputed = [], []
+    q0 = sc.q0_init.copy()
+    for t_e, row in errors:
+        i_ref, i_act, i_task = (int(np.searchsorted(t, t_e, side='right')) - 1 for t in (t_ref, t_act, t_task))
+        tick_ns = t_ref[i_ref]                            # the tick's state messages went out just before the row
+        if min(i_ref, i_act, i_task) < 0 or t_e - tick_ns > 5_000_000 or abs(t_task[i_task] - tick_ns) > 5_000_000:
+            continue
+        i1, i2 = (int(np.searchsorted(t_js[a], tick_ns, side='right')) - 1 for a in ('arm1', 'arm2'))
+        if min(i1, i2) < 0:
+            continue
+        q1 = np.asarray(joints['arm1'][i1][1].position, dtype=float)
+        q2 = np.asarray(joints['arm2'][i2][1].position, dtype=float)
+        T_ref = pose_matrix(refs[i_ref][1].pose)
+        T_act = pose_matrix(actuals[i_act][1].pose)
+        q0 = controller.measured_q0(q1, q2, T_ref, q0)
+        x0 = vr.mechanism.task_at(q0)[0]
+        x0_ref = np.asarray(tasks[i_task][1].position, dtype=float)
+        R_fk = vr.fk(vr.join(q1, q0, q2))[:3, :3]         # orientation of the chain from the joint states alone
+        e_o = orientation_error(T_ref[:3, :3], R_fk)
+        recomputed.append((np.linalg.norm(x0_ref - x0), np.linalg.norm(T_ref[:3, 3] - T_act[:3, 3]),
+                           2.0 * np.arcsin(min(np.linalg.norm(e_o) / 2.0, 1.0))))
+        published.append(np.asarray(row.data, dtype=float)[[TASK, CLOSURE_M, CLOSURE_RAD, STOPS]])
+    published, recomputed = np.array(published), np.array(recomputed)
+    n = len(published)
+    assert n >= 0.5 * len(errors) and n > 100, f'matched {n} of {len(errors)} error rows'
+    settle = slice(int(0.1 * n), None)                    # after the start-up transient
+    pub, rec = published[settle], recomputed[settle]
+    diff = np.abs(pub[:, :3] - rec)
+    print(f'\n[errors] {n} rows matched; task RMS published {rms(pub[:, 0]) * 1e3:.3f} mm / recomputed '
+          f'{rms(rec[:, 0]) * 1e3:.3f} mm, max {pub[:, 0].max() * 1e3:.3f} / {rec[:, 0].max() * 1e3:.3f} mm; closure '
+          f'max {pub[:, 1].max() * 1e3:.3f} / {rec[:, 1].max() * 1e3:.3f} mm, {pub[:, 2].max():.3g} / '
+          f'{rec[:, 2].max():.3g} rad; median |difference| task {np.median(diff[:, 0]) * 1e3:.4f} mm, closure '
+          f'{np.median(diff[:, 1]) * 1e3:.4f} mm, {np.median(diff[:, 2]):.3g} rad; safety stops {pub[-1, 3]:g}')
+    # the same joint states a sample apart move the task by dq * 2 ms: loose bands
+    assert np.median(diff[:, 0]) <= 2e-4 and abs(rms(pub[:, 0]) - rms(rec[:, 0])) <= 0.3e-3 + 0.2 * rms(pub[:, 0])
+    assert np.median(diff[:, 1]) <= 1e-6                  # the same two poses: equal but for rounding
+    assert np.median(diff[:, 2]) <= 2e-4 and abs(rec[:, 2].max() - pub[:, 2].max()) <= 2e-3 + 0.2 * pub[:, 2].max()
+
+
+def test_replayed_inputs_drive_a_fresh_controller(launched, ros_context, spin_nodes, tmp_path):
+    bag, _ = launched
+    probe = Probe(ros_context, joints=(), status=())
+    spin_nodes(probe, executor='events')
+    controller_cmd = [launch_spec.resolve_executable('vm_control', 'vm-controller'), '--ros-args',
+                      '-p', f'scenario_file:={SCENARIOS[SCENARIO]}']
+    log = open(tmp_path / 'vm_controller.log', 'w')
+    ctrl = subprocess.Popen(controller_cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    play = None
+    try:
+        wait_for(lambda: probe.commands['arm1'] and probe.commands['arm2'], 60.0,
+                 description='the fresh controller holding both arms (zero commands) before the replay')
+        assert not probe.moving('arm1', 0.0) and not probe.moving('arm2', 0.0), 'it moved without inputs'
+        t_play = time.monotonic()
+        play = subprocess.Popen([str(BIN / 'vm-play'), str(bag), '--topics', *REPLAY_TOPICS, '--start', '2',
+                                 '--status-period', '0'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        wait_for(lambda: probe.moving('arm1', 1e-3) and probe.moving('arm2', 1e-3), 30.0,
+                 description='the fresh controller to command both arms from the replayed states')
+        wait_for(lambda: probe.errors, 10.0, description='its error rows')
+        time.sleep(2.0)
+    finally:
+        if play is not None and play.poll() is None:
+            play.send_signal(signal.SIGINT)
+            play.wait(30)
+        ctrl.send_signal(signal.SIGINT)
+        try:
+            ctrl.wait(30)
+        except subprocess.TimeoutExpired:
+            ctrl.kill()
+            ctrl.wait(10)
+        log.close()
+    t, dq = probe.series('commands', 'arm2', since=t_play)
+    moving = np.abs(dq).max(axis=1) > 1e-3
+    _, rows = probe.series('errors', since=t_play)
+    print(f'\n[replay] commands to arm 2 after the replay began: {len(dq)}, {int(moving.sum())} moving, max '
+          f'{np.abs(dq).max():.3g} rad/s; its task error (against the recorded arms) median '
+          f'{np.median(rows[:, TASK]) * 1e3:.2f} mm, safety stops {rows[-1, STOPS]:g}; vm-play exit {play.returncode}')
+    assert moving.sum() > 100
+    assert ctrl.returncode == 0, (tmp_path / 'vm_controller.log').read_text()[-3000:]
+    assert 'Traceback' not in (tmp_path / 'vm_controller.log').read_text()
+
+
+def test_vm_plot_makes_the_figures_and_metrics(launched, tmp_path):
+    bag, _ = launched
+    out = tmp_path / 'plots'
+    done = subprocess.run([str(BIN / 'vm-plot'), str(bag), '--out', str(out)], stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout
+    for name in ('base_motion.png', 'task.png', 'hold.png', 'snapshots.png'):
+        assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
+    metrics = json.loads((out / 'metrics.json').read_text())
+    print(f'\n[vm-plot] task RMS {metrics["task_rms_m"] * 1e3:.3f} mm, max {metrics["task_max_m"] * 1e3:.3f} mm, '
+          f'closure max {metrics["closure_max_m"] * 1e3:.3f} mm / {metrics["closure_max_rad"]:.3g} rad, '
+          f'safety stops {metrics["safety_stops"]}, rejected {metrics["rejected_inputs"]}, '
+          f'sigma_min {metrics["min_singular_value"]:.3f}')
+    for key in ('task_rms_m', 'task_max_m', 'closure_max_m', 'closure_max_rad'):
+        assert np.isfinite(metrics[key]) and metrics[key] >= 0.0, key
+    assert metrics['topic_counts'][topic_name('joint_states', 'arm1')] > 0
+    assert metrics['rejected_inputs'] == 0

@@ -1,0 +1,197 @@
+"""Integration, safety: the real KRC mock, real FRI bridges and the controller as processes (experiment
+1's suite at its full rates: 2 ms FRI cycle, 500 Hz controller; the person's push left out), watched and
+disturbed from a probe node in this process.
+
+* one bridge dies (SIGKILL) -> the controller commands zero to both arms within 3 cycles of noticing;
+* the controller dies (SIGKILL) -> both bridges hold position within their watchdog timeout
+  (command_timeout_s, 50 ms) plus slack: the mock's arms stop moving;
+* NaN joint states injected on /arm1/joint_states -> no command moves, the rejection is counted, and
+  control comes back with a smooth fade-in.
+
+What the bridges receive is observed on their command topics (the probe subscribes to the same
+topics); the arms' motion in the mock's ground truth (/<arm>/fri_mock/true_joint_states). Counts of
+commands are checked, not times (but for the watchdog + slack the brief asks for); waits are
+generous; figures are printed (-s).
+
+Arms under way are needed to see a stop: the fixture waits until arm 2 is commanded at wool-winding
+speed, which on a loaded machine can take a while (the controller's 3-cycle staleness check, 6 ms at
+500 Hz, trips on scheduling gaps and each stop restarts its 0.5 s fade-in).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import numpy as np
+import pytest
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from integration_support import (REJECTED, STOPS, Probe, SuiteProcesses, free_udp_ports, load_spec, port_sets)
+from node_fixtures import wait_for
+from vm_msgs_py.conversions import arrays_to_joint_state
+from vm_msgs_py.topics import qos_profile, topic_name
+
+SCENARIO = 'exp1_dual_lwr_wool'
+SAFETY_SETS = ["fri_mock.faults_file:=''"]      # no push: the arms move only as commanded
+STALE_CYCLES = 3          # the controller's default stale_cycles
+DELIVERY_CYCLES = 3       # allowance: commands published before the stop still under way to the bridge
+WATCHDOG_S = 0.05         # [s] the bridges' command_timeout_s
+HOLD_SLACK_S = 0.7        # [s] settling of the joint impedance to the held position, and scheduling
+STILL_RAD = 1e-4          # [rad] an arm that moves less than this over 0.5 s is held
+RESUME_RAMP_S = 0.5       # [s] the controller's default resume_ramp_s
+NAN_STATES = 60           # injected, one every 5 ms
+UNDER_WAY_RAD_S = 0.01    # [rad/s] arm 2's commands at wool-winding speed (0.04-0.09 rad/s typical)
+
+pytestmark = pytest.mark.slow      # seconds of real motion per test (still in the default run)
+
+
+@pytest.fixture
+def suite(tmp_path, ros_context, spin_nodes):
+    """Mock, bridges, controller as processes on free FRI ports; a probe spun in this process."""
+    p1, p2 = free_udp_ports(2)
+    procs = SuiteProcesses(load_spec(SCENARIO, port_sets(p1, p2) + SAFETY_SETS), tmp_path)
+    probe = Probe(ros_context, joints=('arm1',), truth=('arm1', 'arm2'))
+    spin_nodes(probe, executor='events')
+    try:
+        procs.start('fri_mock', 'arm1/fri_bridge', 'arm2/fri_bridge', 'vm_controller')
+        try:
+            wait_for(lambda: probe.moving('arm1') and probe.moving('arm2'), 90.0,
+                     description='both arms commanded (command mode reached)')
+        except AssertionError:
+            raise AssertionError('\n'.join(f'--- {label}\n{procs.log(label)[-3000:]}' for label in procs.procs))
+        wait_for(probe.hears_everything, 30.0, description='the probe to hear every stream it subscribed')
+        try:
+            wait_for(lambda: under_way(probe), 60.0, description=f'arm 2 commanded at >= {UNDER_WAY_RAD_S} rad/s')
+        except AssertionError:
+            raise AssertionError(f'the arms do not get under way; controller log:\n{procs.log("vm_controller")[-3000:]}')
+        yield procs, probe
+    finally:
+        procs.close()
+
+
+def under_way(probe: Probe) -> bool:
+    """Arm 2 commanded at wool-winding speed over the last 0.5 s (not in a fade-in after a stop)."""
+    _, dq = probe.series('commands', 'arm2', since=time.monotonic() - 0.5)
+    return len(dq) > 50 and float(np.percentile(np.abs(dq).max(axis=1), 90)) >= UNDER_WAY_RAD_S
+
+
+def nonzero(dq: np.ndarray) -> np.ndarray:
+    return np.abs(dq).max(axis=1) > 0.0
+
+
+def motion_after(probe: Probe, arm: str, since: float, window_s: float = 0.5) -> float:
+    """[rad] how far the mock's arm moved over ``window_s`` from ``since`` (ground truth)."""
+    t, q = probe.series('truth', arm, since=since)
+    q = q[t <= since + window_s]
+    assert len(q) >= 10, f'{arm}: too few ground-truth samples after {since}'
+    return float(np.abs(q - q[0]).max())
+
+
+def test_losing_a_bridge_zeroes_both_arms_within_three_cycles(suite):
+    procs, probe = suite
+    t_kill = time.monotonic()
+    procs.stop('arm1/fri_bridge', signal.SIGKILL)
+    wait_for(lambda: not probe.moving('arm2', 0.0) and not probe.moving('arm1', 0.0), 10.0,
+             description='zero commands to both arms')
+    time.sleep(1.0)
+    t_js, _ = probe.series('joints', 'arm1')
+    t_last = t_js[-1]                                       # the last arm-1 state anyone got
+    assert t_last <= t_kill + 0.5
+    report = {}
+    for arm in ('arm1', 'arm2'):
+        t, dq = probe.series('commands', arm, since=t_last)
+        moving = nonzero(dq)
+        first_zero = int(np.argmin(moving))
+        assert not moving[first_zero], f'{arm}: no zero command after the loss'
+        report[arm] = first_zero
+        assert not moving[first_zero:].any(), f'{arm}: a command moved again after the stop'
+        assert first_zero <= STALE_CYCLES + DELIVERY_CYCLES, \
+            f'{arm}: {first_zero} moving commands after the last arm-1 state (stale after {STALE_CYCLES} cycles)'
+    print(f'\n[bridge lost] moving commands after the last arm-1 state: {report} '
+          f'(stale after {STALE_CYCLES} cycles, + {DELIVERY_CYCLES} allowed for delivery); '
+          f'arm 2 moved {motion_after(probe, "arm2", t_last + 0.3) * 1e3:.4f} mrad, '
+          f'arm 1 {motion_after(probe, "arm1", t_last + 0.3) * 1e3:.4f} mrad in 0.5 s from 0.3 s after')
+    assert motion_after(probe, 'arm2', t_last + 0.3) < STILL_RAD
+    assert procs.running('vm_controller') and procs.running('arm2/fri_bridge')
+
+
+def test_losing_the_controller_holds_both_arms_within_the_watchdog_timeout(suite):
+    procs, probe = suite
+    drops_before = {arm: int(probe.status[arm]['command_drops']) for arm in ('arm1', 'arm2')}
+    t_kill = time.monotonic()
+    procs.stop('vm_controller', signal.SIGKILL)
+    wait_for(lambda: all(probe.status[a].get('watchdog_holding') == 'true' for a in ('arm1', 'arm2')), 10.0,
+             description='both bridges report watchdog_holding')
+    time.sleep(2.5)
+    figures = {}
+    for arm in ('arm1', 'arm2'):
+        t, q = probe.series('truth', arm, since=t_kill - 0.2)
+        off = np.abs(q - q[-1]).max(axis=1)
+        settled = t[np.flatnonzero(off >= STILL_RAD)[-1] + 1] - t_kill if (off >= STILL_RAD).any() else 0.0
+        dropped = int(probe.status[arm]['command_drops']) > drops_before[arm]
+        figures[arm] = dict(settled_s=round(float(settled), 3), watchdog_trips=int(probe.status[arm]['watchdog_trips']),
+                            dropped_out_of_command_mode=dropped)
+        assert figures[arm]['watchdog_trips'] >= 1
+        # a drop out of CMD (late answers on a loaded machine) makes the KRC pull the arm back to where it
+        # was measured, with its softer monitor-mode impedance: then it is held, but after a longer settle
+        after_s = 2.0 if dropped else WATCHDOG_S + HOLD_SLACK_S
+        assert motion_after(probe, arm, t_kill + after_s) < STILL_RAD, \
+            f'{arm} still moving {after_s} s after the controller died: {figures[arm]}'
+    print(f'\n[controller lost] per arm: time until it stays within {STILL_RAD} rad of where it stops, bridge '
+          f'watchdog trips: {figures}; watchdog {WATCHDOG_S} s')
+    assert procs.running('arm1/fri_bridge') and procs.running('arm2/fri_bridge') and procs.running('fri_mock')
+
+
+def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(suite, ros_context, spin_nodes):
+    procs, probe = suite
+    injector = Node('nan_injector', context=ros_context)
+    pub = injector.create_publisher(JointState, topic_name('joint_states', 'arm1'), qos_profile('latest'))
+    spin_nodes(injector, executor='events')
+    wait_for(lambda: pub.get_subscription_count() >= 2, 20.0,      # the probe's and the controller's
+             description='the controller to match the injector')
+    _, rows = probe.series('errors')
+    rejected_before = rows[-1, REJECTED]
+    _, dq_before = probe.series('commands', 'arm2', since=time.monotonic() - 1.0)
+    speed_before = float(np.percentile(np.abs(dq_before).max(axis=1), 90))   # [rad/s] (fade-ins after stops)
+    _, q = probe.series('joints', 'arm1')
+    bad = q[-1].copy()
+    bad[2] = math.nan
+    names = ['a1', 'a2', 'e1', 'a3', 'a4', 'a5', 'a6']
+    t_first = time.monotonic()
+    for _ in range(NAN_STATES):                            # ~0.3 s of NaN states among the bridge's good ones
+        pub.publish(arrays_to_joint_state(names, bad, stamp_ns=injector.get_clock().now().nanoseconds,
+                                          check_finite=False))
+        time.sleep(0.005)
+    t_last = time.monotonic()
+    wait_for(lambda: probe.moving('arm2', 0.3 * speed_before), 20.0, description='commands to come back')
+    time.sleep(RESUME_RAMP_S + 0.5)
+    wait_for(lambda: probe.errors[-1][1][REJECTED] > rejected_before, 10.0, description='the rejection counted')
+
+    t, dq = probe.series('commands', 'arm2', since=t_first)
+    speed = np.abs(dq).max(axis=1)
+    noticed = t[np.flatnonzero(speed == 0.0)[0]]             # the first hold (a NaN arrived, or a stale stop)
+    assert noticed <= t_first + 0.5, 'no hold within 0.5 s of the first NaN state'
+    during = (t >= noticed) & (t <= t_last)
+    after = t > t_last
+    first = int(np.flatnonzero(after & (speed > 1e-3 * speed_before))[0])
+    ramp = speed[first:first + int(RESUME_RAMP_S * 500)]
+    # steps between successive commands of the fade-in, but for drops to zero (a safety stop may hold it)
+    fade = dq[first:first + len(ramp)]
+    steps = np.abs(np.diff(fade, axis=0)).max(axis=1)[nonzero(fade[1:])]
+    rows = probe.errors[-1][1]
+    print(f'\n[NaN] {NAN_STATES} NaN states in {t_last - t_first:.2f} s, first hold after {noticed - t_first:.3f} s; '
+          f'arm-2 commands from then on: {int(during.sum())}, '
+          f'{int((speed[during] == 0.0).sum())} exactly zero, max {speed[during].max():.3g} rad/s '
+          f'(before: {speed_before:.3g}); rejected {rejected_before:g} -> {rows[REJECTED]:g}, safety stops '
+          f'{rows[STOPS]:g}; fade-in: first moving command {speed[first]:.3g} rad/s, largest step '
+          f'{steps.max():.3g} rad/s, after {RESUME_RAMP_S} s {ramp[-1]:.3g} rad/s')
+    assert during.sum() > 10 and (speed[during] == 0.0).any()
+    # between two NaN states the bridge's good ones restart the fade-in from zero: it never gets far
+    # (10 % of the speed before, or 2 mrad/s: 1 mrad over the burst)
+    assert speed[during].max() <= max(0.1 * speed_before, 2e-3), 'a command moved while states were NaN'
+    assert speed[first] < 0.05 * speed_before and steps.max() < 0.02, 'no smooth fade-in'
+    _, q_truth = probe.series('truth', 'arm1', since=t_first - 0.5)
+    assert np.isfinite(q_truth).all()
