@@ -2,8 +2,12 @@
 
 Prints median and p99 [us] of, all measured in this run on the same configurations:
 
-* vm        -- VmController.step: FK and J_r of the chain, task and closure errors, joint-limit
-               bounds, the damped weighted extended-Jacobian solve, null space, q0 integration;
+* vm        -- VmController.step in closed loop along the paper's simulation (the arms track the
+               commands ideally, the base drives its circle, as vm-sim): FK and J_r of the chain,
+               task and closure errors, joint-limit bounds, the damped weighted extended-Jacobian
+               solve, null space, q0 integration;
+* vm-sat    -- the same step on inputs with 0.01 rad of noise per joint and step, so that the
+               velocity bounds bind and the saturation loop re-solves (a worst case, for information);
 * numpy     -- the bare linear algebra of the same step written the textbook way with numpy.linalg
                (SVD-based damped weighted pseudo-inverse, explicit null-space projector), given J_e;
 * pink      -- pink's solve_ik on the same two-arm problem (closure as a frame task on base 2,
@@ -91,19 +95,25 @@ def main() -> None:
     controller.start(q1, q2, T_ref, sc.q0_init)
     dt = 1.0 / sc.controller.rate_hz
     rng = np.random.default_rng(0)
-    # realistic inputs: the arms near their start posture, references along the trajectory
-    q1s = q1 + 0.01 * rng.standard_normal((args.steps, vr.n1))
-    q2s = q2 + 0.01 * rng.standard_normal((args.steps, vr.n2))
-    refs = [sc.closure_reference(k * dt) for k in range(min(args.steps, 2000))]
+    refs = [sc.closure_reference(k * dt) for k in range(args.steps + 200)]
+    state = {'q1': q1.copy(), 'q2': q2.copy()}
 
     def vm(k: int) -> None:
-        T, V = refs[k % len(refs)]
-        controller.step(k * dt, q1s[k], q2s[k], T, V, dt)
+        T, V = refs[k]
+        st = controller.step(k * dt, state['q1'], state['q2'], T, V, dt)
+        state['q1'] = state['q1'] + st.dq1 * dt       # ideal tracking (two vector updates in the timing)
+        state['q2'] = state['q2'] + st.dq2 * dt
 
     print(f'control step, {vr.p} joints (n1={vr.n1}, n0={vr.n0}, n2={vr.n2}), {args.steps} steps')
     vm_us = timed(vm, args.steps)
     report('vm', vm_us)
     base = float(np.median(vm_us))
+
+    noisy = sc.make_controller()
+    noisy.start(q1, q2, refs[0][0], sc.q0_init)
+    q1s = q1 + 0.01 * rng.standard_normal((args.steps + 200, vr.n1))
+    q2s = q2 + 0.01 * rng.standard_normal((args.steps + 200, vr.n2))
+    report('vm-sat', timed(lambda k: noisy.step(k * dt, q1s[k], q2s[k], *refs[k], dt), args.steps), base)
 
     J_e, v_e = controller._J_e.copy(), controller._v_e.copy()
     xi = 0.01 * rng.standard_normal(vr.p)
