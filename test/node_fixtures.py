@@ -192,3 +192,37 @@ def vm_launch(tmp_path, ros_domain_id):
         return LaunchRun(done.returncode, done.stdout, bag, cmd)
 
     return run
+
+
+@pytest.fixture
+def ros():
+    """A fresh rclpy Context with a SingleThreadedExecutor spinning in a background thread; yields
+    (ctx, add_node). Nodes added are destroyed after the test."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    nodes = []
+
+    def add(node):
+        nodes.append(node)
+        executor.add_node(node)
+        return node
+
+    def spin():
+        while ctx.ok():
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except Exception:   # shutdown races
+                if ctx.ok():
+                    raise
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    yield ctx, add
+    for node in nodes:
+        executor.remove_node(node)
+        node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    thread.join(5.0)
+    executor.shutdown()

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-import threading
 import time
 
 import numpy as np
 import pytest
 import yaml
 from conftest import CONFIG
+from node_fixtures import wait_for
 from vm_control.trajectories import BaseCircle
 from vm_fri_mock.base_mock import BaseConfigError, BaseLimits, BaseMock, OdomNoise, world_to_base
 
@@ -123,45 +123,6 @@ def test_bad_settings_name_the_parameter(make, name):
 
 # ---- the node ----
 
-rclpy = pytest.importorskip('rclpy')
-
-
-@pytest.fixture
-def ros():
-    from rclpy.executors import SingleThreadedExecutor
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    nodes = []
-
-    def add(node):
-        nodes.append(node)
-        executor.add_node(node)
-        return node
-
-    def spin():
-        while ctx.ok():
-            try:
-                executor.spin_once(timeout_sec=0.05)
-            except Exception:
-                if ctx.ok():
-                    raise
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    yield ctx, add
-    for node in nodes:
-        executor.remove_node(node)
-        node.destroy_node()
-    rclpy.try_shutdown(context=ctx)
-    thread.join(5.0)
-    executor.shutdown()
-
-
-def wait_for(condition, timeout_s: float = 10.0, what: str = 'condition') -> None:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        assert time.monotonic() < deadline, f'timed out waiting for {what}'
-        time.sleep(0.01)
 
 
 def _params(**values):
@@ -183,7 +144,7 @@ def test_node_odometry_at_100_hz_follows_base_circle(ros):
     base = add(BaseMockNode(context=ctx, parameter_overrides=_params(**{
         'mode': 'circle', 'start.x': START[0], 'start.y': START[1], 'start.theta': START[2],
         'circle.radius': 0.1, 'circle.period_s': 4.0, 'circle.ramp_s': 0.5, 'circle.heading': 'tangent'})))
-    wait_for(lambda: len(got) >= 5, what='first odometry')
+    wait_for(lambda: len(got) >= 5, description='first odometry')
     n0, t0 = len(got), time.monotonic()
     time.sleep(2.0)
     rate = (len(got) - n0) / (time.monotonic() - t0)
@@ -216,7 +177,7 @@ def test_node_cmd_vel_limits_and_timeout(ros):
     add(BaseMockNode(context=ctx, parameter_overrides=_params(**{
         'mode': 'cmd_vel', 'cmd_vel.timeout_s': 0.3, 'limits.linear_velocity': 0.25,
         'limits.linear_acceleration': 2.0})))
-    wait_for(lambda: pub.get_subscription_count() >= 1, what='discovery')
+    wait_for(lambda: pub.get_subscription_count() >= 1, description='discovery')
     cmd = Twist()
     cmd.linear.x = 1.0
     t_end = time.monotonic() + 1.0
@@ -225,7 +186,7 @@ def test_node_cmd_vel_limits_and_timeout(ros):
         time.sleep(0.02)
     vx = [m.twist.twist.linear.x for m in got]
     assert max(vx) == pytest.approx(0.25) and max(vx) <= 0.25 + 1e-9
-    wait_for(lambda: got[-1].twist.twist.linear.x == 0.0, what='stop after the timeout')
+    wait_for(lambda: got[-1].twist.twist.linear.x == 0.0, description='stop after the timeout')
     x_stop = got[-1].pose.pose.position.x
     time.sleep(0.3)
     assert got[-1].pose.pose.position.x == x_stop and x_stop > 0.05

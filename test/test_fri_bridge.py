@@ -441,39 +441,6 @@ def test_interoperates_with_the_krc_mock(short_gil_switch):
 
 # ---- the node ----
 
-rclpy = pytest.importorskip('rclpy')
-
-
-@pytest.fixture
-def ros():
-    """A fresh rclpy Context with an executor spinning in a background thread; yields (ctx, add_node)."""
-    from rclpy.executors import SingleThreadedExecutor
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    nodes = []
-
-    def add(node):
-        nodes.append(node)
-        executor.add_node(node)
-        return node
-
-    def spin():
-        while ctx.ok():
-            try:
-                executor.spin_once(timeout_sec=0.05)
-            except Exception:   # shutdown races
-                if ctx.ok():
-                    raise
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    yield ctx, add
-    for node in nodes:
-        executor.remove_node(node)
-        node.destroy_node()
-    rclpy.try_shutdown(context=ctx)
-    thread.join(5.0)
-    executor.shutdown()
 
 
 def test_node_publishes_states_and_takes_commands(ros):
