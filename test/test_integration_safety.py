@@ -31,6 +31,7 @@ from sensor_msgs.msg import JointState
 
 from integration_support import (REJECTED, STOPS, Probe, SuiteProcesses, free_udp_ports, load_spec, port_sets)
 from node_fixtures import wait_for
+from vm_control.trajectories import quintic
 from vm_msgs_py.conversions import arrays_to_joint_state
 from vm_msgs_py.topics import qos_profile, topic_name
 
@@ -75,6 +76,21 @@ def under_way(probe: Probe) -> bool:
     """Arm 2 commanded at wool-winding speed over the last 0.5 s (not in a fade-in after a stop)."""
     _, dq = probe.series('commands', 'arm2', since=time.monotonic() - 0.5)
     return len(dq) > 50 and float(np.percentile(np.abs(dq).max(axis=1), 90)) >= UNDER_WAY_RAD_S
+
+
+def fade_in_envelope(t: np.ndarray, speed: np.ndarray, peak: float, slack_s: float = 0.02) -> np.ndarray:
+    """The most each command may be after the hold before it: peak * quintic(time since the hold).
+
+    A command exactly zero is a hold; the fade-in restarts from it. `slack_s` covers the jitter of
+    the probe's receipt times; before the first hold the envelope is `peak`."""
+    envelope = np.full(len(t), peak)
+    held_at = -math.inf
+    for i, (ti, si) in enumerate(zip(t, speed)):
+        if si == 0.0:
+            held_at = ti
+        u = (ti - held_at + slack_s) / RESUME_RAMP_S
+        envelope[i] = peak * quintic(u)[0]
+    return envelope
 
 
 def nonzero(dq: np.ndarray) -> np.ndarray:
@@ -147,7 +163,7 @@ def test_losing_the_controller_holds_both_arms_within_the_watchdog_timeout(suite
 
 
 def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(suite, ros_context, spin_nodes):
-    procs, probe = suite
+    _, probe = suite
     injector = Node('nan_injector', context=ros_context)
     pub = injector.create_publisher(JointState, topic_name('joint_states', 'arm1'), qos_profile('latest'))
     spin_nodes(injector, executor='events')
@@ -157,6 +173,7 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
     rejected_before = rows[-1, REJECTED]
     _, dq_before = probe.series('commands', 'arm2', since=time.monotonic() - 1.0)
     speed_before = float(np.percentile(np.abs(dq_before).max(axis=1), 90))   # [rad/s] (fade-ins after stops)
+    peak_before = float(np.abs(dq_before).max())
     _, q = probe.series('joints', 'arm1')
     bad = q[-1].copy()
     bad[2] = math.nan
@@ -176,8 +193,8 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
     noticed = t[np.flatnonzero(speed == 0.0)[0]]             # the first hold (a NaN arrived, or a stale stop)
     assert noticed <= t_first + 0.5, 'no hold within 0.5 s of the first NaN state'
     during = (t >= noticed) & (t <= t_last)
-    after = t > t_last
-    first = int(np.flatnonzero(after & (speed > 1e-3 * speed_before))[0])
+    # the fade-in after the burst starts at its last hold (the last NaN taken, delivered within 50 ms)
+    first = int(np.flatnonzero((speed == 0.0) & (t <= t_last + 0.05))[-1]) + 1
     ramp = speed[first:first + int(RESUME_RAMP_S * 500)]
     # steps between successive commands of the fade-in, but for drops to zero (a safety stop may hold it)
     fade = dq[first:first + len(ramp)]
@@ -190,9 +207,14 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
           f'{rows[STOPS]:g}; fade-in: first moving command {speed[first]:.3g} rad/s, largest step '
           f'{steps.max():.3g} rad/s, after {RESUME_RAMP_S} s {ramp[-1]:.3g} rad/s')
     assert during.sum() > 10 and (speed[during] == 0.0).any()
-    # between two NaN states the bridge's good ones restart the fade-in from zero: it never gets far
-    # (10 % of the speed before, or 2 mrad/s: 1 mrad over the burst)
-    assert speed[during].max() <= max(0.1 * speed_before, 2e-3), 'a command moved while states were NaN'
+    # between two NaN states the bridge's good ones restart the fade-in from zero: every command of the
+    # burst stays under the fade-in envelope counted from the last hold before it (how far it gets
+    # depends on this machine's scheduling gaps between NaN states, not on a fixed fraction)
+    envelope = fade_in_envelope(t[during], speed[during], peak=1.5 * peak_before)
+    worst = int(np.argmax(speed[during] - envelope))
+    assert speed[during][worst] <= envelope[worst], (
+        f'a command moved while states were NaN: {speed[during][worst]:.3g} rad/s, '
+        f'envelope {envelope[worst]:.3g} rad/s')
     assert speed[first] < 0.05 * speed_before and steps.max() < 0.02, 'no smooth fade-in'
     _, q_truth = probe.series('truth', 'arm1', since=t_first - 0.5)
     assert np.isfinite(q_truth).all()

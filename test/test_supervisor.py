@@ -90,6 +90,22 @@ def test_rejected_message_stops_at_once_until_a_good_one():
     assert sup.tick(0.001).run
 
 
+def test_rejected_message_holds_one_tick_even_if_a_good_one_follows_before_it():
+    sup = make(resume_ramp_s=0.0)
+    feed(sup, 0.0)
+    assert sup.tick(0.0).run
+    sup.rejected('arm1', 'NaN in q')
+    feed(sup, 0.0003)                 # the bridge's next good state, before the controller's tick
+    d = sup.tick(0.0005)
+    assert not d.run and 'arm1: NaN in q' in d.reason
+    assert sup.tick(0.0006).run       # the good state already came: back at the next tick
+    sup.rejected('arm1', 'NaN in q')
+    assert not sup.tick(0.0007).run
+    assert not sup.tick(0.0008).run   # no good state since: still held
+    feed(sup, 0.0009)
+    assert sup.tick(0.001).run
+
+
 def test_fade_in_is_a_continuous_quintic_from_zero_to_one():
     sup = make(resume_ramp_s=0.5)
     scales = []

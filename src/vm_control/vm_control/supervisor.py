@@ -2,9 +2,10 @@
 
 Pure logic, no ROS: the node feeds it arrivals and ticks. An arm is *stale* when no state has
 arrived for ``stale_cycles`` controller ticks AND for ``stale_cycles`` nominal periods of wall
-time (other sources, like the base odometry, have their own timeout; both conditions, so that neither a stalled executor nor a burst of catch-up ticks fakes a loss). Any
-arm stale, invalid or out of command mode (or the base odometry stale, where one is used) stops
-both arms at once; when everything is back, the commands fade in over ``resume_ramp_s`` with a
+time (other sources, like the base odometry, have their own timeout; both conditions, so that
+neither a stalled executor nor a burst of catch-up ticks fakes a loss). Any arm stale, invalid or
+out of command mode (or the base odometry stale, where one is used) stops both arms at once; a
+rejected message always stops them for at least one tick, even when a good one follows before it; when everything is back, the commands fade in over ``resume_ramp_s`` with a
 quintic ramp, so the arms never see a velocity step.
 """
 
@@ -24,7 +25,9 @@ class SourceState:
     stale_after_s: float
     last_arrival_s: float | None = None
     ticks_since: int = 0
-    invalid: str | None = None          # why the last message was rejected, until a good one comes
+    invalid: str | None = None          # why a message was rejected: held until a tick saw it and a good one came
+    invalid_seen: bool = False          # a tick has stopped on `invalid`
+    recovered: bool = False             # a good message came after the rejected one
     in_command_mode: bool | None = None  # None: unknown (no status yet)
 
     def fresh(self, now_s: float) -> bool:
@@ -55,16 +58,22 @@ class SafetySupervisor:
     def add_source(self, name: str, needs_command_mode: bool, stale_after_s: float | None = None) -> None:
         """A stream to watch; ``stale_after_s`` defaults to ``stale_cycles`` controller periods."""
         after_s = self.stale_cycles * self.period_s if stale_after_s is None else stale_after_s
-        ticks = max(self.stale_cycles, int(round(after_s / self.period_s)))
+        ticks = max(self.stale_cycles, round(after_s / self.period_s))
         self.sources[name] = SourceState(name, ticks, after_s,
                                          in_command_mode=None if needs_command_mode else True)
 
     def arrived(self, name: str, now_s: float) -> None:
         src = self.sources[name]
-        src.last_arrival_s, src.ticks_since, src.invalid = now_s, 0, None
+        src.last_arrival_s, src.ticks_since = now_s, 0
+        if src.invalid_seen:
+            src.invalid = None
+        else:
+            src.recovered = src.invalid is not None
 
     def rejected(self, name: str, why: str) -> None:
-        self.sources[name].invalid = why
+        """A bad message stops both arms at the next tick, even if a good one follows before it."""
+        src = self.sources[name]
+        src.invalid, src.invalid_seen, src.recovered = why, False, False
 
     def command_mode(self, name: str, in_command_mode: bool) -> None:
         self.sources[name].in_command_mode = in_command_mode
@@ -73,6 +82,10 @@ class SafetySupervisor:
         reason = self._why_not(now_s)
         for src in self.sources.values():
             src.ticks_since += 1
+            if src.invalid is not None:
+                src.invalid_seen = True
+                if src.recovered:
+                    src.invalid, src.recovered = None, False
         was_running = self._running
         if reason:
             self._running = False
