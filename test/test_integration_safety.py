@@ -78,11 +78,13 @@ def under_way(probe: Probe) -> bool:
     return len(dq) > 50 and float(np.percentile(np.abs(dq).max(axis=1), 90)) >= UNDER_WAY_RAD_S
 
 
-def fade_in_envelope(t: np.ndarray, speed: np.ndarray, peak: float, slack_s: float = 0.02) -> np.ndarray:
+def fade_in_envelope(t: np.ndarray, speed: np.ndarray, peak: float, slack_s: float = 0.1) -> np.ndarray:
     """The most each command may be after the hold before it: peak * quintic(time since the hold).
 
-    A command exactly zero is a hold; the fade-in restarts from it. `slack_s` covers the jitter of
-    the probe's receipt times; before the first hold the envelope is `peak`."""
+    A command exactly zero is a hold; the fade-in restarts from it. `slack_s` covers the probe's
+    receipt times: a probe that stalls takes only the latest command (depth 1) and may receive a
+    hold and a command sent many ticks later at once (100 ms of fade-in: 6 % of the peak). Before
+    the first hold the envelope is `peak`."""
     envelope = np.full(len(t), peak)
     held_at = -math.inf
     for i, (ti, si) in enumerate(zip(t, speed)):

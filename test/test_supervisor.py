@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from vm_control.supervisor import SafetySupervisor
+from vm_control.trajectories import quintic
 
 PERIOD = 0.002
 
@@ -88,6 +89,17 @@ def test_rejected_message_stops_at_once_until_a_good_one():
     assert not d.run and 'arm1: NaN in q' in d.reason
     feed(sup, 0.001)
     assert sup.tick(0.001).run
+
+
+def test_fade_in_advances_at_most_one_period_per_tick_through_a_stall():
+    sup = make(resume_ramp_s=0.5)
+    feed(sup, 0.0)
+    assert sup.tick(0.0).scale == 0.0
+    feed(sup, 0.1)                    # the controller's next tick comes 100 ms late
+    late = sup.tick(0.1).scale
+    assert late == pytest.approx(quintic(PERIOD / 0.5)[0], rel=1e-12)
+    feed(sup, 0.1 + 0.5 * PERIOD)     # an early tick advances by what really passed
+    assert sup.tick(0.1 + 0.5 * PERIOD).scale == pytest.approx(quintic(1.5 * PERIOD / 0.5)[0], rel=1e-12)
 
 
 def test_rejected_message_holds_one_tick_even_if_a_good_one_follows_before_it():

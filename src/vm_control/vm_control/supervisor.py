@@ -6,7 +6,8 @@ time (other sources, like the base odometry, have their own timeout; both condit
 neither a stalled executor nor a burst of catch-up ticks fakes a loss). Any arm stale, invalid or
 out of command mode (or the base odometry stale, where one is used) stops both arms at once; a
 rejected message always stops them for at least one tick, even when a good one follows before it; when everything is back, the commands fade in over ``resume_ramp_s`` with a
-quintic ramp, so the arms never see a velocity step.
+quintic ramp that advances at most one period per tick, so the arms never see a velocity step
+(not even when the controller's ticks come late: a stall slows the fade-in, it does not skip it).
 """
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ class SafetySupervisor:
     sources: dict[str, SourceState] = field(default_factory=dict)
     stops: int = 0
     _running: bool = False
-    _run_since_s: float = 0.0
+    _ramp_s: float = 0.0          # fade-in time so far: at most one period per tick
+    _last_tick_s: float | None = None
 
     def add_source(self, name: str, needs_command_mode: bool, stale_after_s: float | None = None) -> None:
         """A stream to watch; ``stale_after_s`` defaults to ``stale_cycles`` controller periods."""
@@ -92,9 +94,12 @@ class SafetySupervisor:
             if was_running:
                 self.stops += 1
             return Decision(False, 0.0, reason, was_running)
-        if not was_running:
-            self._running, self._run_since_s = True, now_s
-        ramp = 1.0 if self.resume_ramp_s <= 0.0 else quintic((now_s - self._run_since_s) / self.resume_ramp_s)[0]
+        if was_running:
+            self._ramp_s += min(now_s - self._last_tick_s, self.period_s)
+        else:
+            self._running, self._ramp_s = True, 0.0
+        self._last_tick_s = now_s
+        ramp = 1.0 if self.resume_ramp_s <= 0.0 else quintic(self._ramp_s / self.resume_ramp_s)[0]
         return Decision(True, ramp, '', not was_running)
 
     def _why_not(self, now_s: float) -> str:
