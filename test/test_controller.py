@@ -11,7 +11,7 @@ from conftest import CONFIG
 from vm_control.controller import Gains, VmController
 from vm_control.errors import ConfigError
 from vm_control.scenario import Scenario, load_scenario
-from vm_control.trajectories import Phase, PhasedMotion
+from vm_control.trajectories import Phase, PhasedMotion, quintic
 
 SIM = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
 
@@ -102,6 +102,51 @@ def test_closure_error_after_a_push_on_arm_1_decays(sc: Scenario) -> None:
     windows = closure[::20]
     decaying = windows[windows > 1e-5]                        # down to the tracking floor (~1e-6 m)
     assert decaying.size >= 5 and np.all(np.diff(decaying) < 0.0)   # monotone, no overshoot
+
+
+def resume_after_hold(sc: Scenario, hold_s: float, closure_ramp_s: float, resume_ramp_s: float = 0.5):
+    """Track 2 s (the base under way), hold the arms for hold_s while the base drives on, resume with
+    quintic fades as the supervisor's; closure errors and commands from the hold on."""
+    controller = sc.make_controller()
+    q1, q2 = sc.initial_configuration()
+    controller.start(q1, q2, sc.closure_reference(0.0)[0])
+    dt = 1.0 / sc.controller.rate_hz
+    q1, q2, _, _, _ = run(sc, controller, q1, q2, 0.0, int(2.0 / dt))
+    t_wall, tau = 2.0 + hold_s, 2.0           # the trajectory time waits during the hold, the base does not
+    closure, commands = [], []
+    for k in range(int(1.0 / dt)):
+        fade_t, fade_c = (quintic(k * dt / ramp)[0] if ramp > 0 else 1.0 for ramp in (resume_ramp_s, closure_ramp_s))
+        T_ref, V_ref = sc.closure_reference(t_wall + k * dt)
+        st = controller.step(tau, q1, q2, T_ref, V_ref, dt, fade_t, fade_c)
+        tau += fade_t * dt
+        closure.append(st.closure_error_m)
+        commands.append(np.concatenate([st.dq1, st.dq2]))
+        q1, q2 = q1 + st.dq1 * dt, q2 + st.dq2 * dt
+    return np.array(closure), np.array(commands)
+
+
+def test_closure_fades_in_faster_than_the_task_after_a_hold_while_the_base_drives(sc: Scenario) -> None:
+    slow, slow_cmd = resume_after_hold(sc, 0.04, closure_ramp_s=0.5)     # everything over the task's ramp
+    fast, fast_cmd = resume_after_hold(sc, 0.04, closure_ramp_s=0.05)
+    assert fast[0] == pytest.approx(slow[0])              # the same hold: the base's drift
+    assert fast[0] > 5e-4
+    assert fast.max() < 0.5 * slow.max(), (fast.max(), slow.max())
+    assert fast[100] < 0.2 * slow[100]                     # 0.2 s after the hold
+    for cmd in (fast_cmd, slow_cmd):     # both start from zero, without a jump (a 25-tick quintic: 7.5 % per tick)
+        assert np.abs(cmd[0]).max() == 0.0
+        assert np.abs(np.diff(cmd, axis=0)).max() < 0.1 * np.abs(cmd).max()
+
+
+def test_no_fade_leaves_the_step_as_it_was(sc: Scenario) -> None:
+    a, b = sc.make_controller(), sc.make_controller()
+    q1, q2 = sc.initial_configuration()
+    T_ref, V_ref = sc.closure_reference(1.0)
+    for c in (a, b):
+        c.start(q1, q2, sc.closure_reference(0.0)[0])
+    sa = a.step(1.0, q1, q2, T_ref, V_ref, 0.002)
+    sb = b.step(1.0, q1, q2, T_ref, V_ref, 0.002, 1.0, 1.0)
+    np.testing.assert_array_equal(sa.dq1, sb.dq1)
+    np.testing.assert_array_equal(sa.dq2, sb.dq2)
 
 
 def test_strict_priority_tracks_as_well(sc: Scenario) -> None:

@@ -119,16 +119,19 @@ def test_rejected_message_holds_one_tick_even_if_a_good_one_follows_before_it():
 
 
 def test_fade_in_is_a_continuous_quintic_from_zero_to_one():
-    sup = make(resume_ramp_s=0.5)
-    scales = []
+    sup = make(resume_ramp_s=0.5, closure_ramp_s=0.05)
+    decisions = []
     for k in range(400):
         t = k * PERIOD
         feed(sup, t)
-        scales.append(sup.tick(t).scale)
-    scales = np.array(scales)
+        decisions.append(sup.tick(t))
+    scales = np.array([d.scale for d in decisions])
     assert scales[0] == 0.0 and scales[-1] == 1.0
     assert np.all(np.diff(scales) >= 0.0) and np.abs(np.diff(scales)).max() < 0.01
     assert scales[125] == pytest.approx(0.5, abs=1e-9)
+    closure = np.array([d.closure_scale for d in decisions])     # the closure's: 10x faster
+    assert closure[0] == 0.0 and closure[12] < 0.5 < closure[13] and np.all(closure[25:] == 1.0)
+    assert np.all(np.diff(closure) >= 0.0) and np.all(closure >= scales)
 
 
 def test_odometry_source_has_its_own_timeout():

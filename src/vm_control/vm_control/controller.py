@@ -111,13 +111,16 @@ class VmController:
         return self.vr.mechanism.inverse(T0s, guess)
 
     def step(self, t: float, q1: np.ndarray, q2: np.ndarray, T_ref: np.ndarray, V_ref: np.ndarray,
-             dt: float, scale: float = 1.0) -> ControlStep:
+             dt: float, scale: float = 1.0, closure_scale: float | None = None) -> ControlStep:
         """One control cycle at trajectory time t [s]; integrates q0 over dt [s].
 
         ``T_ref``: reference pose of base 2 in base 1; ``V_ref``: its velocity (linear of the base-2
         origin, angular; both in base 1) as feed-forward. q1, q2 are trusted (validated upstream).
-        ``scale`` (0..1) fades the whole command in after a stop: the task feed-forward and the
-        resulting joint velocities are scaled, and q0 integrates what is really commanded.
+        ``scale`` (0..1) fades the task in after a stop (its feed-forward, as the trajectory time
+        advances at ``scale``, and its share of the joint velocities); ``closure_scale`` (default
+        ``scale``) fades in the closure rows, faster, so that a base that kept moving during the
+        stop is caught up with at once. The joint velocities are the IK's for the two scaled row
+        blocks; q0 integrates what is really commanded.
         """
         if self.q0 is None:
             raise RuntimeError('VmController.step before start(): q0 is unknown')
@@ -134,12 +137,17 @@ class VmController:
         e_o = orientation_error(T_ref[:3, :3], T[:3, :3])
         v_e[n:n + 3] = V_ref[:3] + g.closure_kp * e_p
         v_e[n + 3:] = V_ref[3:] + g.closure_ko * e_o
+        closure_scale = scale if closure_scale is None else closure_scale
+        fade = max(scale, closure_scale)        # the joint velocities' scale; row blocks relative to it
+        if fade != 1.0 and fade > 0.0:
+            v_e[:n] *= scale / fade
+            v_e[n:] *= closure_scale / fade
 
         xi = self._rest_gain * (self.q_rest - q_r) + self.limits.avoidance(q_r, self.nullspace.limit_gain)
         lo, hi = self.limits.velocity_bounds(q_r)
         res = self.ik.solve(J_e, v_e, xi, lo, hi)
-        if scale != 1.0:
-            res.dq *= scale
+        if fade != 1.0:
+            res.dq *= fade
 
         dq0 = res.dq[vr.s0]
         self.q0 = self.q0 + dq0 * dt

@@ -40,7 +40,8 @@ class ControllerNode(Node):
         s = self.setup
         self.controller = s.controller
         self.period_s = 1.0 / s.rate_hz
-        self.supervisor = SafetySupervisor(self.period_s, s.stale_cycles, s.resume_ramp_s, s.require_command_mode)
+        self.supervisor = SafetySupervisor(self.period_s, s.stale_cycles, s.resume_ramp_s, s.require_command_mode,
+                                           closure_ramp_s=s.closure_ramp_s)
         self.q = {}
         self.rejected = 0
         self.started = False
@@ -140,7 +141,7 @@ class ControllerNode(Node):
             self.controller.start(q1, q2, T_ref, self.setup.scenario.q0_init)
             self.started = True
         t0 = time.perf_counter()
-        st = self.controller.step(self.tau_s, q1, q2, T_ref, V_ref, dt, decision.scale)
+        st = self.controller.step(self.tau_s, q1, q2, T_ref, V_ref, dt, decision.scale, decision.closure_scale)
         self.step_s = time.perf_counter() - t0
         self.tau_s += decision.scale * dt
         if not (np.isfinite(st.dq1).all() and np.isfinite(st.dq2).all()):

@@ -30,6 +30,7 @@ class ControllerSetup:
     priority: str
     stale_cycles: int
     resume_ramp_s: float
+    closure_ramp_s: float
     require_command_mode: bool
     use_odometry: bool
     odom_timeout_s: float
@@ -99,6 +100,7 @@ def declare_and_build(node: Node) -> ControllerSetup:
     checks = {
         'stale_cycles': (param('stale_cycles', 3), lambda v: v >= 1, 'an integer >= 1 [controller cycles]'),
         'resume_ramp_s': (param('resume_ramp_s', 0.5), lambda v: 0.0 <= v <= 10.0, '0 to 10 [s]'),
+        'closure_ramp_s': (param('closure_ramp_s', 0.05), lambda v: 0.0 <= v <= 10.0, '0 to 10 [s]'),
         'odom_timeout_s': (param('odom_timeout_s', 0.1), lambda v: 0.0 < v <= 5.0, '> 0 and <= 5 [s]'),
         'state_divider': (param('state_divider', 10), lambda v: v >= 1, 'an integer >= 1 [ticks]'),
     }
@@ -112,7 +114,7 @@ def declare_and_build(node: Node) -> ControllerSetup:
     return ControllerSetup(
         scenario=sc, controller=sc.make_controller(), rate_hz=sc.controller.rate_hz,
         priority=sc.controller.priority, stale_cycles=checks['stale_cycles'][0],
-        resume_ramp_s=checks['resume_ramp_s'][0], require_command_mode=param('require_command_mode', True),
+        resume_ramp_s=checks['resume_ramp_s'][0], closure_ramp_s=checks['closure_ramp_s'][0], require_command_mode=param('require_command_mode', True),
         use_odometry=use_odometry, odom_timeout_s=checks['odom_timeout_s'][0],
         state_divider=checks['state_divider'][0], base1_frame=param('base1_frame', f'{sc.arm1.namespace}_base'),
         task_names=list(mech.joint_names) if mech.task == 'joints' else ['x', 'y', 'z'])

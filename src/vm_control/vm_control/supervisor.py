@@ -5,9 +5,11 @@ arrived for ``stale_cycles`` controller ticks AND for ``stale_cycles`` nominal p
 time (other sources, like the base odometry, have their own timeout; both conditions, so that
 neither a stalled executor nor a burst of catch-up ticks fakes a loss). Any arm stale, invalid or
 out of command mode (or the base odometry stale, where one is used) stops both arms at once; a
-rejected message always stops them for at least one tick, even when a good one follows before it; when everything is back, the commands fade in over ``resume_ramp_s`` with a
-quintic ramp that advances at most one period per tick, so the arms never see a velocity step
-(not even when the controller's ticks come late: a stall slows the fade-in, it does not skip it).
+rejected message always stops them for at least one tick, even when a good one follows before it.
+When everything is back, the task fades in over ``resume_ramp_s`` and the closure (a moving base
+did not wait) over the shorter ``closure_ramp_s``, each with a quintic ramp that advances at most
+one period per tick, so the arms never see a velocity step (not even when the controller's ticks
+come late: a stall slows the fade-in, it does not skip it).
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ class SourceState:
 @dataclass
 class Decision:
     run: bool
-    scale: float          # 0..1: multiplies the commands (fade-in after a stop)
+    scale: float          # 0..1: fades the task in after a stop (over resume_ramp_s)
+    closure_scale: float  # 0..1: fades the closure rows in after a stop (over closure_ramp_s, faster)
     reason: str           # why not running ('' while running)
     changed: bool         # run/stop switched at this tick
 
@@ -51,6 +54,7 @@ class SafetySupervisor:
     stale_cycles: int = 3
     resume_ramp_s: float = 0.5
     require_command_mode: bool = True
+    closure_ramp_s: float = 0.05
     sources: dict[str, SourceState] = field(default_factory=dict)
     stops: int = 0
     _running: bool = False
@@ -93,14 +97,16 @@ class SafetySupervisor:
             self._running = False
             if was_running:
                 self.stops += 1
-            return Decision(False, 0.0, reason, was_running)
+            return Decision(False, 0.0, 0.0, reason, was_running)
         if was_running:
             self._ramp_s += min(now_s - self._last_tick_s, self.period_s)
         else:
             self._running, self._ramp_s = True, 0.0
         self._last_tick_s = now_s
-        ramp = 1.0 if self.resume_ramp_s <= 0.0 else quintic(self._ramp_s / self.resume_ramp_s)[0]
-        return Decision(True, ramp, '', not was_running)
+        return Decision(True, self._fade(self.resume_ramp_s), self._fade(self.closure_ramp_s), '', not was_running)
+
+    def _fade(self, ramp_s: float) -> float:
+        return 1.0 if ramp_s <= 0.0 else quintic(self._ramp_s / ramp_s)[0]
 
     def _why_not(self, now_s: float) -> str:
         for src in self.sources.values():
