@@ -344,6 +344,22 @@ def test_duration_stops_everything_with_status_0(tmp_path):
     assert any(line.startswith('idle: pid') and 'stopped by SIGINT' in line for line in log), log
 
 
+def test_progress_and_summary_report_each_process_cpu(tmp_path):
+    launch = {'nodes': [{'name': 'busy', 'cmd': STUBBORN, 'args': ['--busy']}, {'name': 'idle', 'cmd': STUBBORN}]}
+    done = run_launch([write_scenario(tmp_path, launch), '--duration', '4.5', '--progress', '2'])
+    log = lines_of(done.stdout, '[vm-launch] ')       # (the helpers end by KeyboardInterrupt: exit status 1)
+    progress = [line for line in log if line.startswith('running: ')]
+    assert len(progress) == 2, log
+    for line in progress:                         # 'running: 2 of 4.5 s, 2 processes, CPU 99 % of one core (busy 98 %, idle 1 %)'
+        shares = dict(part.rsplit(' ', 2)[:2] for part in line.split('(')[1].rstrip(')').split(', '))
+        assert float(shares['busy']) > 40.0 and float(shares['idle']) < 20.0, line
+    share = {line.split(':')[0]: float(line.split('CPU ')[1].split(' %')[0]) for line in log
+             if line.startswith(('busy: pid', 'idle: pid'))}
+    assert share['busy'] > 40.0 and share['idle'] < 20.0, log
+    total = [line for line in log if line.startswith('CPU of the whole launch: ')]
+    assert total and float(total[0].split(': ')[1].split(' %')[0]) == pytest.approx(sum(share.values()), abs=1.5)
+
+
 def test_crash_is_reported_and_stubborn_nodes_get_sigterm_then_sigkill(tmp_path):
     launch = {'nodes': [
         {'name': 'no_int', 'cmd': STUBBORN, 'args': ['--ignore', 'SIGINT']},

@@ -37,7 +37,7 @@ def check_outputs(out: pathlib.Path, steps: int) -> dict:
     assert metrics['steps'] == steps and isinstance(metrics['steps'], int)
     assert metrics['non_finite_commands'] == 0
     # the header names every column, one row per control step, every value a finite number
-    assert header[:4] == ['t', 'x0_ref_0', 'x0_ref_1', 'x0_ref_2']
+    assert header[:4] == ['t', 'x0_ref_x', 'x0_ref_y', 'x0_ref_z']
     assert {'q0_x', 'q1_a1', 'q2_s1', 'dq1_a6', 'dq2_w2', 'task_error', 'closure_error_m', 'sigma_min'} <= set(header)
     assert len(header) == len(set(header))
     assert len(rows) == steps

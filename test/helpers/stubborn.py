@@ -1,9 +1,9 @@
 """A process that does not stop when asked: ignores the signals named on its command line.
 
-    python stubborn.py [--ignore SIGINT,SIGTERM] [...]   (extra arguments, e.g. --ros-args, ignored)
+    python stubborn.py [--ignore SIGINT,SIGTERM] [--busy] [...]   (extra arguments, e.g. --ros-args, ignored)
 
 Prints 'STUBBORN pid=<pid> ignoring <names>' once and 'tick' every 0.2 s, and 'GOT <signal>' when an
-ignored signal arrives. No ROS: the launcher's stop sequence is what is under test.
+ignored signal arrives; with --busy it spins between ticks (one core's worth of CPU). No ROS: the launcher's stop sequence is what is under test.
 """
 
 from __future__ import annotations
@@ -19,9 +19,15 @@ def main(argv: list[str]) -> int:
     for name in names:
         signal.signal(signal.Signals[name], lambda signum, frame: print(f'GOT {signal.Signals(signum).name}'))
     print(f'STUBBORN pid={os.getpid()} ignoring {",".join(names) or "nothing"}', flush=True)
+    busy = '--busy' in argv
     while True:
         print('tick', flush=True)
-        time.sleep(0.2)
+        if busy:
+            until = time.monotonic() + 0.2
+            while time.monotonic() < until:
+                pass
+        else:
+            time.sleep(0.2)
 
 
 if __name__ == '__main__':

@@ -110,11 +110,11 @@ def declare_and_build(node: Node) -> ControllerSetup:
     use_odometry = param('use_odometry', sc.mobile_base is not None)
     if use_odometry and sc.mobile_base is None:
         raise ConfigError(f'parameter use_odometry: true, but scenario {sc.name} puts arm 2 on no mobile base')
-    mech = sc.virtual_robot.mechanism
     return ControllerSetup(
         scenario=sc, controller=sc.make_controller(), rate_hz=sc.controller.rate_hz,
         priority=sc.controller.priority, stale_cycles=checks['stale_cycles'][0],
-        resume_ramp_s=checks['resume_ramp_s'][0], closure_ramp_s=checks['closure_ramp_s'][0], require_command_mode=param('require_command_mode', True),
+        resume_ramp_s=checks['resume_ramp_s'][0], closure_ramp_s=checks['closure_ramp_s'][0],
+        require_command_mode=param('require_command_mode', True),
         use_odometry=use_odometry, odom_timeout_s=checks['odom_timeout_s'][0],
         state_divider=checks['state_divider'][0], base1_frame=param('base1_frame', f'{sc.arm1.namespace}_base'),
-        task_names=list(mech.joint_names) if mech.task == 'joints' else ['x', 'y', 'z'])
+        task_names=sc.task_names)

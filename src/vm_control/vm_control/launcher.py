@@ -22,6 +22,7 @@ import argparse
 import collections
 import ctypes
 import json
+import os
 import pathlib
 import shlex
 import shutil
@@ -36,13 +37,14 @@ from typing import IO, Optional, Sequence
 
 from vm_control.errors import VmError
 from vm_control.launch_spec import RECORDER_LABEL, apply_sets, load_launch, node_command, record_command
+from vm_control.proc_cpu import cpu_seconds
 from vm_msgs_py.env import ensure_localhost_discovery, localhost_env
 
 PROG = 'vm-launch'
 RECORDER_STARTUP_S = 2.0       # [s] at most, waiting for the recorder's first output line before the nodes
 LAST_LINES = 15                # lines of output kept per child for the death report
 _POLL_S = 0.05
-PROGRESS_PERIOD_S = 10.0       # [s] how often a running launch says how far it is
+PROGRESS_PERIOD_S = 10.0       # [s] default: how often a running launch says how far it is (and its CPU)
 _PR_SET_PDEATHSIG = 1
 
 
@@ -60,6 +62,24 @@ class Child:
     lines: collections.deque = field(default_factory=lambda: collections.deque(maxlen=LAST_LINES))
     readers: list[threading.Thread] = field(default_factory=list)
     reported: bool = False
+    cpu_s: Optional[float] = None          # [s] user + system CPU at the last reading (while running)
+    cpu_read_s: float = 0.0                # monotonic time of that reading
+
+    def read_cpu(self) -> Optional[float]:
+        """Update cpu_s from /proc while the child runs; the CPU it used since the last reading [s]."""
+        if not self.running():
+            return None
+        now_cpu = cpu_seconds(self.popen.pid)
+        if now_cpu is None:
+            return None
+        used = now_cpu - (self.cpu_s or 0.0)
+        self.cpu_s, self.cpu_read_s = now_cpu, time.monotonic()
+        return used
+
+    def cpu_percent(self) -> Optional[float]:
+        """Average CPU share [% of one core] from the start to the last reading."""
+        ran = self.cpu_read_s - self.started_s
+        return None if self.cpu_s is None or ran <= 0.0 else 100.0 * self.cpu_s / ran
 
     @property
     def returncode(self) -> Optional[int]:
@@ -90,9 +110,11 @@ class Supervisor:
     """Starts children, forwards output with prefixes, stops them in order, reports."""
 
     def __init__(self, sigterm_timeout_s: float = 5.0, sigkill_timeout_s: float = 5.0,
-                 out: Optional[IO[str]] = None, err: Optional[IO[str]] = None) -> None:
+                 out: Optional[IO[str]] = None, err: Optional[IO[str]] = None,
+                 progress_period_s: float = PROGRESS_PERIOD_S) -> None:
         self.sigterm_timeout_s = sigterm_timeout_s
         self.sigkill_timeout_s = sigkill_timeout_s
+        self.progress_period_s = progress_period_s
         self.out = out or sys.stdout                     # children's stdout lines
         self.err = err or sys.stderr                     # children's stderr lines and the launcher's own
         self.children: list[Child] = []
@@ -221,7 +243,9 @@ class Supervisor:
                 self.spawn(label, cmd, required)
             start = time.monotonic()
             deadline = None if duration_s is None else start + duration_s
-            next_progress = start + PROGRESS_PERIOD_S
+            next_progress = start + self.progress_period_s
+            for child in self.children:
+                child.read_cpu()
             while self.stop_reason is None:
                 self.reap()
                 now = time.monotonic()
@@ -229,11 +253,14 @@ class Supervisor:
                     self.stop_reason = f'--duration {duration_s:g} s elapsed'
                 elif now >= next_progress:
                     total = f' of {duration_s:g}' if duration_s is not None else ''
-                    self.log(f'running: {now - start:.0f}{total} s, {len(self.children)} processes')
-                    next_progress += PROGRESS_PERIOD_S
+                    self.log(f'running: {now - start:.0f}{total} s, {len(self.children)} processes, '
+                             f'{self._cpu_since_last(self.progress_period_s)}')
+                    next_progress += self.progress_period_s
                 time.sleep(_POLL_S)
             self.log(f'stopping: {self.stop_reason}')
         finally:
+            for child in self.children:
+                child.read_cpu()               # the last reading, before the stop reaps them
             try:
                 self.stop([c for c in reversed(self.children) if c is not recorder])
                 if recorder is not None and recorder.running():
@@ -248,6 +275,15 @@ class Supervisor:
         self.reap(stopping=True)
         return self.summary()
 
+    def _cpu_since_last(self, period_s: float) -> str:
+        """'CPU 135 % (a 40 %, b 20 %, ...)' of one core over the last period, busiest first."""
+        used = [(c.label, c.read_cpu()) for c in self.children]
+        used = sorted(((label, u) for label, u in used if u is not None), key=lambda lu: -lu[1])
+        if not used:
+            return 'CPU unknown'
+        parts = ', '.join(f'{label} {100.0 * u / period_s:.0f} %' for label, u in used)
+        return f'CPU {100.0 * sum(u for _, u in used) / period_s:.0f} % of one core ({parts})'
+
     def summary(self) -> int:
         ok = not self.failed_to_start
         for child in self.children:
@@ -257,11 +293,17 @@ class Supervisor:
             code = child.returncode
             ok = ok and code == 0
             ran = (child.ended_s or time.monotonic()) - child.started_s
-            self.log(f'{child.label}: pid {child.popen.pid}, {describe_exit(code)}, ran {ran:.1f} s, '
+            cpu = child.cpu_percent()
+            cpu = '' if cpu is None else f', CPU {cpu:.0f} %'
+            self.log(f'{child.label}: pid {child.popen.pid}, {describe_exit(code)}, ran {ran:.1f} s{cpu}, '
                      f'{child.how_ended()}')
             if code != 0 and not child.reported and child.lines:
                 self.log('  last lines:\n' + '\n'.join(f'[{PROG}]   [{child.label}] {line}'
                                                         for line in list(child.lines)[-5:]))
+        shares = [c.cpu_percent() for c in self.children]
+        if any(share is not None for share in shares):
+            self.log(f'CPU of the whole launch: {sum(x for x in shares if x is not None):.0f} % of one core '
+                     f'(each process averaged over its run; {os.cpu_count()} cores here)')
         self.log('all stopped cleanly' if ok else 'FAILED: not every process ended with exit code 0')
         return 0 if ok else 1
 
@@ -302,6 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='SIGTERM a child that is still running S s after SIGINT (default 5)')
     parser.add_argument('--sigkill-timeout', type=float, default=5.0, metavar='S',
                         help='SIGKILL a child that is still running S s after SIGTERM (default 5)')
+    parser.add_argument('--progress', type=float, default=PROGRESS_PERIOD_S, metavar='S',
+                        help=f'print how far the launch is, and its CPU use, every S s (default {PROGRESS_PERIOD_S:g})')
     parser.add_argument('--dry-run', action='store_true',
                         help='print the command lines (and write the parameter files) without starting')
     return parser
@@ -310,7 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Optional[list[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    for name in ('duration', 'sigterm_timeout', 'sigkill_timeout'):
+    for name in ('duration', 'sigterm_timeout', 'sigkill_timeout', 'progress'):
         value = getattr(args, name)
         if value is not None and not value > 0.0:
             parser.error(f'--{name.replace("_", "-")} must be > 0, got {value}')
@@ -333,7 +377,8 @@ def main(argv: Optional[list[str]] = None) -> int:
             params_dir = None
             return 0
         ensure_localhost_discovery()
-        code = Supervisor(args.sigterm_timeout, args.sigkill_timeout).run(nodes, record_cmd, args.duration)
+        code = Supervisor(args.sigterm_timeout, args.sigkill_timeout,
+                          progress_period_s=args.progress).run(nodes, record_cmd, args.duration)
         if args.record and not args.record_command:
             _summarize(pathlib.Path(args.record), spec.scenario_path)
         return code

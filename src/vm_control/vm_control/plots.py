@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from vm_control.errors import VmError  # noqa: E402
+from vm_control.hold_metrics import hold_metrics, tool_distance  # noqa: E402
 from vm_control.run_data import RunData, Series  # noqa: E402
 
 SETTLE_S = 1.0
@@ -72,7 +73,7 @@ def figure_base_motion(run: RunData, path: pathlib.Path) -> pathlib.Path | None:
     return _save(fig, path)
 
 
-def figure_hold(run: RunData, path: pathlib.Path) -> pathlib.Path | None:
+def figure_hold(run: RunData, path: pathlib.Path, scenario=None) -> pathlib.Path | None:
     """Fig. 9: the grasp/hold/release along z, the perturbations of arm 2, the external force."""
     if run.mechanism_reference is None:
         return None
@@ -82,6 +83,9 @@ def figure_hold(run: RunData, path: pathlib.Path) -> pathlib.Path | None:
     axes[0].plot(ref.t, ref.values[:, iz] * 1e3, 'k-', lw=1.2, label='reference')
     if act is not None:
         axes[0].plot(act.t, act.values[:, iz] * 1e3, 'r--', lw=1.2, label='response')
+    distance = tool_distance(run, scenario)
+    if distance is not None:
+        axes[0].plot(distance.t, distance.values[:, 0] * 1e3, 'b:', lw=1.2, label='tool distance (joint states, FK)')
     axes[0].set_ylabel('z (tool distance) [mm]')
     axes[0].set_title(f'{run.name}: grasp, hold and release')
     axes[0].legend(fontsize=7)
@@ -163,8 +167,9 @@ def _arm_base_pose(run: RunData, scenario, arm, t: float) -> np.ndarray:
     return arm.T_world_base
 
 
-def metrics(run: RunData) -> dict:
-    """Task and closure errors after a 1 s settle, rates of the recorded topics."""
+def metrics(run: RunData, scenario=None) -> dict:
+    """Task and closure errors after a 1 s settle, the tool distance over a hold (with the scenario's
+    robots), the FRI link, rates of the recorded topics."""
     out: dict = {'run': run.name}
     if run.mechanism_reference is not None and run.mechanism_actual is not None:
         act = run.mechanism_actual
@@ -185,6 +190,9 @@ def metrics(run: RunData) -> dict:
     if run.errors is not None and run.errors.values.shape[1] >= 8:
         out['safety_stops'] = int(run.errors.values[:, 6].max())
         out['rejected_inputs'] = int(run.errors.values[:, 7].max())
+    hold = hold_metrics(run, scenario)
+    if hold is not None:
+        out['hold'] = hold
     for arm, status in sorted(run.fri_status.items()):
         try:
             measurements, answers = int(status['measurements']), int(status['answers'])
@@ -217,6 +225,11 @@ def summary(m: dict) -> list[str]:
     if 'closure_max_m' in m:
         rad = f", {m['closure_max_rad']:.2e} rad" if 'closure_max_rad' in m else ''
         lines.append(f"closure error: max {m['closure_max_m'] * 1e3:.3f} mm{rad}")
+    if 'hold' in m:
+        h = m['hold']
+        lines.append(f"hold ({h['end_s'] - h['start_s']:.1f} s): tool distance {h['tool_distance_mean_m'] * 1e3:.2f} mm "
+                     f"on average, within ±{h['deviation_from_mean_max_m'] * 1e3:.2f} mm of it; reference "
+                     f"{h['reference_m'] * 1e3:.2f} mm, off by {h['deviation_from_reference_max_m'] * 1e3:.2f} mm at most")
     for arm, f in sorted(m.get('fri', {}).items()):
         rate = f", KRC answer rate {f['krc_answer_rate']:.3f}" if f.get('krc_answer_rate') is not None else ''
         lines.append(f"FRI {arm}: {f['answers']}/{f['measurements']} measurements answered{rate}, "
@@ -237,9 +250,9 @@ def write_all(run: RunData, scenario, out: pathlib.Path) -> list[pathlib.Path]:
     """Every figure the run has data for, and metrics.json, into ``out``; the paths written."""
     out.mkdir(parents=True, exist_ok=True)
     written = [p for p in (figure_base_motion(run, out / 'base_motion.png'), figure_task(run, out / 'task.png'),
-                           figure_hold(run, out / 'hold.png'),
+                           figure_hold(run, out / 'hold.png', scenario),
                            figure_snapshots(run, scenario, out / 'snapshots.png')) if p is not None]
-    (out / 'metrics.json').write_text(json.dumps(metrics(run), indent=2) + '\n')
+    (out / 'metrics.json').write_text(json.dumps(metrics(run, scenario), indent=2) + '\n')
     return written + [out / 'metrics.json']
 
 
@@ -255,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='vm-plot', description=__doc__.splitlines()[0])
     parser.add_argument('run', help='bag directory or .mcap (vm-record), or a vm-sim --out directory')
     parser.add_argument('--out', required=True, help='directory for the PNG figures and metrics.json')
-    parser.add_argument('--scenario', help='scenario YAML (for the snapshots); default: the one the run names')
+    parser.add_argument('--scenario', help='scenario YAML (for the snapshots and the tool distance of a hold); default: the one the run names')
     args = parser.parse_args(argv)
     run_path = pathlib.Path(args.run)
     out = pathlib.Path(args.out)

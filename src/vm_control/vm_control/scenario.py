@@ -102,6 +102,12 @@ class Scenario:
     controller: ControllerSettings
     launch: dict | None = None     # the node suite (read and checked by vm_control.launch_spec)
 
+    @property
+    def task_names(self) -> list[str]:
+        """Names of the task coordinates: the mechanism's joints, or x, y, z of a position task."""
+        mech = self.virtual_robot.mechanism
+        return list(mech.joint_names) if mech.task == 'joints' else ['x', 'y', 'z']
+
     def closure_reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Pose of base 2 in base 1 at t and its velocity (linear of the base-2 origin, angular), base 1."""
         T_w_b1 = self.arm1.T_world_base

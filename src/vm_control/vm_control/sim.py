@@ -71,8 +71,8 @@ def run(scenario: Scenario, duration_s: float, progress: TextIO | None = sys.std
     T_ref, _ = scenario.closure_reference(0.0)
     controller.start(q1, q2, T_ref, scenario.q0_init)
 
-    n_task = vr.mechanism.task_dim
-    columns = (['t'] + [f'x0_ref_{i}' for i in range(n_task)] + [f'x0_{i}' for i in range(n_task)]
+    task = scenario.task_names
+    columns = (['t'] + [f'x0_ref_{n}' for n in task] + [f'x0_{n}' for n in task]
                + [f'q0_{n}' for n in vr.mechanism.joint_names]
                + [f'q1_{n}' for n in vr.arm1.joint_names] + [f'q2_{n}' for n in vr.arm2.joint_names]
                + [f'dq1_{n}' for n in vr.arm1.joint_names] + [f'dq2_{n}' for n in vr.arm2.joint_names]

@@ -1,0 +1,55 @@
+"""Experiment 2's figure of merit from a recorded run: do the held objects stay together?
+
+The tool distance is computed from the recorded joint states alone (forward kinematics of the
+scenario's arms on their fixed bases), not from the controller's own estimate, and judged over
+the hold: the samples where the mechanism's z reference sits on its squeezed plateau (the grasp
+phase closed it, the release opens it again).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vm_control.run_data import RunData, Series
+
+PLATEAU_TOL_M = 1e-6        # [m] reference samples this close to the grasp value are the hold
+
+
+def tool_distance(run: RunData, scenario) -> Series | None:
+    """Distance between the two flanges in the world [m], at arm 1's joint-state times."""
+    if scenario is None or scenario.mobile_base is not None or not {'arm1', 'arm2'} <= run.joints.keys():
+        return None
+    q1s, q2s = run.joints['arm1'], run.joints['arm2']
+    t = q1s.t[(q1s.t >= q2s.t[0]) & (q1s.t <= q2s.t[-1])]
+    if t.size == 0:
+        return None
+    tools = []
+    for arm, q in ((scenario.arm1, q1s.at(t)), (scenario.arm2, q2s.at(t))):
+        R, p = arm.T_world_base[:3, :3], arm.T_world_base[:3, 3]
+        tools.append(np.array([R @ arm.model.fk(qk)[:3, 3] + p for qk in q]))
+    return Series(t, np.linalg.norm(tools[1] - tools[0], axis=1)[:, None], ['tool_distance'])
+
+
+def hold_metrics(run: RunData, scenario) -> dict | None:
+    """Tool distance over the hold: mean, range, largest deviation from its mean and from the reference."""
+    ref = run.mechanism_reference
+    if ref is None or 'z' not in ref.names:
+        return None
+    z_ref = ref.values[:, ref.names.index('z')]
+    on_plateau = np.flatnonzero(z_ref <= z_ref.min() + PLATEAU_TOL_M)
+    if on_plateau.size < 2 or z_ref.max() - z_ref.min() < 1e-3:      # no grasp in this run
+        return None
+    start, end = ref.t[on_plateau[0]], ref.t[on_plateau[-1]]
+    distance = tool_distance(run, scenario)
+    if distance is None:
+        return None
+    d = distance.values[(distance.t >= start) & (distance.t <= end), 0]
+    if d.size == 0:
+        return None
+    mean = float(d.mean())
+    return {'start_s': float(start), 'end_s': float(end), 'samples': int(d.size),
+            'reference_m': float(z_ref.min()),
+            'tool_distance_mean_m': mean, 'tool_distance_min_m': float(d.min()),
+            'tool_distance_max_m': float(d.max()),
+            'deviation_from_mean_max_m': float(np.abs(d - mean).max()),
+            'deviation_from_reference_max_m': float(np.abs(d - z_ref.min()).max())}

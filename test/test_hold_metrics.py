@@ -1,0 +1,74 @@
+"""Experiment 2's hold metric: the tool distance from the recorded joint states over the hold."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import CONFIG
+from vm_control import plots
+from vm_control.hold_metrics import hold_metrics, tool_distance
+from vm_control.run_data import RunData
+from vm_control.scenario import load_scenario
+from vm_control.sim_cli import main as vm_sim
+
+EXP2 = CONFIG / 'scenarios' / 'exp2_dual_lwr_hold.yaml'
+PUSH_M = 0.002          # [m] arm 2's flange moved away from arm 1 during part of the hold
+
+
+@pytest.fixture(scope='module')
+def exp2_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp('exp2')
+    assert vm_sim([str(EXP2), '--duration', '12', '--out', str(out), '--quiet']) == 0
+    return out
+
+
+def test_ideal_hold_keeps_the_tool_distance_on_the_reference(exp2_run):
+    sc = load_scenario(EXP2)
+    run = RunData.from_sim_dir(exp2_run)
+    distance = tool_distance(run, sc)
+    # before anything moves the tools are q0_init's z apart
+    assert distance.values[0, 0] == pytest.approx(sc.q0_init[2], abs=1e-6)
+    hold = hold_metrics(run, sc)
+    # the phases: approach 1 s, grasp 2 s, hold 6 s (the plateau's ends are where the quintics flatten)
+    assert hold['start_s'] == pytest.approx(3.0, abs=0.1) and hold['end_s'] == pytest.approx(9.0, abs=0.1)
+    assert hold['reference_m'] == pytest.approx(0.275, abs=1e-9)
+    assert hold['deviation_from_reference_max_m'] < 1e-4
+    assert hold['deviation_from_mean_max_m'] < 1e-4
+
+
+def test_a_tool_pushed_off_during_the_hold_is_measured(exp2_run):
+    """Arm 2's joints moved so that its flange goes PUSH_M away from arm 1 over a second of the hold."""
+    sc = load_scenario(EXP2)
+    run = RunData.from_sim_dir(exp2_run)
+    q2 = run.joints['arm2']
+    pushed = (q2.t >= 5.0) & (q2.t <= 6.0)
+    T_wb = sc.arm2.T_world_base
+    flange1 = sc.arm1.T_world_base @ sc.arm1.model.fk(run.joints['arm1'].values[0])
+    for k in np.flatnonzero(pushed):
+        T = sc.arm2.model.fk(q2.values[k])
+        away = (T_wb[:3, :3] @ T[:3, 3] + T_wb[:3, 3]) - flange1[:3, 3]
+        direction_base = T_wb[:3, :3].T @ (away / np.linalg.norm(away))
+        J = sc.arm2.model.jacobian(q2.values[k])
+        q2.values[k] = q2.values[k] + np.linalg.pinv(J[:3]) @ (PUSH_M * direction_base)
+    hold = hold_metrics(run, sc)
+    assert hold['deviation_from_reference_max_m'] == pytest.approx(PUSH_M, rel=0.05)
+    assert hold['tool_distance_max_m'] == pytest.approx(0.275 + PUSH_M, abs=1e-4)
+
+
+def test_runs_without_a_hold_have_no_hold_metric(tmp_path):
+    sim = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
+    assert vm_sim([str(sim), '--duration', '1', '--out', str(tmp_path), '--quiet']) == 0
+    run = RunData.from_sim_dir(tmp_path)
+    assert hold_metrics(run, load_scenario(sim)) is None       # the base moves, and no z plateau
+
+
+def test_vm_plot_writes_the_hold_into_metrics_and_the_figure(exp2_run, tmp_path):
+    assert plots.main([str(exp2_run), '--out', str(tmp_path), '--scenario', str(EXP2)]) == 0
+    m = json.loads((tmp_path / 'metrics.json').read_text())
+    assert m['hold']['deviation_from_reference_max_m'] < 1e-4
+    assert any(line.startswith('hold (6.') and 'tool distance 275.00 mm' in line for line in plots.summary(m)), \
+        plots.summary(m)
+    assert (tmp_path / 'hold.png').read_bytes()[:4] == b'\x89PNG'
