@@ -287,6 +287,23 @@ def test_all_records_late_topics_adapts_qos_and_refuses_a_second_recorder(tmp_pa
     assert "resubscribing" in rec.stderr
 
 
+def test_an_incompatible_publisher_is_reported(tmp_path):
+    """The table says reliable for the commands: a best-effort publisher cannot reach the recorder."""
+    rec = Recording(tmp_path / 'incompatible')
+    try:
+        with ros_node('bag_test_incompatible') as node:
+            best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                     durability=DurabilityPolicy.VOLATILE)
+            node.create_publisher(msg_class('std_msgs/msg/Float64MultiArray'),
+                                  '/arm1/velocity_controller/commands', best_effort)
+            rec.wait_for(lambda: "'/arm1/velocity_controller/commands': a publisher offers a QoS incompatible"
+                         in rec.stderr, 'the incompatible QoS warning')
+        assert rec.stop(signal.SIGINT) == 0, rec.stderr
+    finally:
+        if rec.proc.poll() is None:
+            rec.stop(signal.SIGKILL)
+
+
 def test_kill_9_leaves_everything_flushed_readable(tmp_path):
     out = tmp_path / 'killed'
     rec = Recording(out, '--topics', '/arm1/joint_states')

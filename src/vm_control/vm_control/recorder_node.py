@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Optional, Sequence
 
 import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -110,10 +111,20 @@ class Recorder(Node):
             return
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
                          reliability=reliability, durability=durability)
-        sub = self.create_subscription(cls, name, self._callback(name, msg_type), qos, raw=True)
+        # one QoS event handler (incompatible QoS: a topic that would not be recorded), not rclpy's
+        # default two: every handler is in every wait set of the single-threaded executor
+        events = SubscriptionEventCallbacks(incompatible_qos=self._incompatible_qos(name), use_default_callbacks=False)
+        sub = self.create_subscription(cls, name, self._callback(name, msg_type), qos, raw=True,
+                                       event_callbacks=events)
         self._subs[name] = _Sub(sub, msg_type, reliability, durability)
         self.get_logger().info(f"Subscribed to topic '{name}' ({msg_type}, "
                                f'{reliability.short_key}, {durability.short_key})')
+
+    def _incompatible_qos(self, name: str) -> Callable[..., None]:
+        def on_incompatible(status) -> None:
+            self.get_logger().warning(f"'{name}': a publisher offers a QoS incompatible with the recorder's "
+                                      f'(last policy: {status.last_policy_kind}); its messages are not recorded')
+        return on_incompatible
 
     def _callback(self, name: str, msg_type: str) -> Callable[..., None]:
         if self._message_info:
