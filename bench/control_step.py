@@ -3,9 +3,12 @@
 Prints median and p99 [us] of, all measured in this run on the same configurations:
 
 * vm        -- VmController.step in closed loop along the paper's simulation (the arms track the
-               commands ideally, the base drives its circle, as vm-sim): FK and J_r of the chain,
+               commands ideally, outside the timed region; the base drives its circle, as vm-sim): FK and J_r of the chain,
                task and closure errors, joint-limit bounds, the damped weighted extended-Jacobian
                solve, null space, q0 integration;
+* vm+sigma  -- the same, reading ControlStep.sigma_min every step: the step evaluates sigma_min (an
+               eigen-decomposition) only near a singularity, else when it is first read (the node reads
+               it on every state message, sim.py every step outside its timing);
 * vm-sat    -- the same step on inputs with 0.01 rad of noise per joint and step, so that the
                velocity bounds bind and the saturation loop re-solves (a worst case, for information);
 * numpy     -- the bare linear algebra of the same step written the textbook way with numpy.linalg
@@ -42,6 +45,23 @@ def timed(fn, steps: int) -> np.ndarray:
         fn(k)
         out[k] = (clock() - t0) / 1e3
     return out
+
+
+def closed_loop(controller, q1: np.ndarray, q2: np.ndarray, refs: list, dt: float, steps: int,
+                read_sigma: bool = False) -> np.ndarray:
+    """Times [us] of controller.step alone (plus reading sigma_min) while the arms track its
+    commands ideally outside the timed region, after a 200-step warm-up."""
+    out = np.empty(steps + 200)
+    clock = time.perf_counter_ns
+    for k in range(steps + 200):
+        T, V = refs[k]
+        t0 = clock()
+        st = controller.step(k * dt, q1, q2, T, V, dt)
+        if read_sigma:
+            st.sigma_min
+        out[k] = (clock() - t0) / 1e3
+        q1, q2 = q1 + st.dq1 * dt, q2 + st.dq2 * dt
+    return out[200:]
 
 
 def numpy_step(J_e: np.ndarray, v_e: np.ndarray, xi: np.ndarray, w_inv: np.ndarray,
@@ -96,18 +116,13 @@ def main() -> None:
     dt = 1.0 / sc.controller.rate_hz
     rng = np.random.default_rng(0)
     refs = [sc.closure_reference(k * dt) for k in range(args.steps + 200)]
-    state = {'q1': q1.copy(), 'q2': q2.copy()}
-
-    def vm(k: int) -> None:
-        T, V = refs[k]
-        st = controller.step(k * dt, state['q1'], state['q2'], T, V, dt)
-        state['q1'] = state['q1'] + st.dq1 * dt       # ideal tracking (two vector updates in the timing)
-        state['q2'] = state['q2'] + st.dq2 * dt
-
     print(f'control step, {vr.p} joints (n1={vr.n1}, n0={vr.n0}, n2={vr.n2}), {args.steps} steps')
-    vm_us = timed(vm, args.steps)
+    vm_us = closed_loop(controller, q1, q2, refs, dt, args.steps)
     report('vm', vm_us)
     base = float(np.median(vm_us))
+    reading = sc.make_controller()
+    reading.start(q1, q2, T_ref, sc.q0_init)
+    report('vm+sigma', closed_loop(reading, q1, q2, refs, dt, args.steps, read_sigma=True), base)
 
     noisy = sc.make_controller()
     noisy.start(q1, q2, refs[0][0], sc.q0_init)

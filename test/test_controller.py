@@ -149,6 +149,33 @@ def test_no_fade_leaves_the_step_as_it_was(sc: Scenario) -> None:
     np.testing.assert_array_equal(sa.dq2, sb.dq2)
 
 
+FIELDS = ('dq1', 'dq2', 'dq0', 'q0', 'x0_ref', 'x0', 'T_b1_b2', 'e_p', 'e_o')
+
+
+def test_a_step_keeps_its_arrays_and_sigma_min_after_later_steps(sc: Scenario) -> None:
+    """Callers keep ControlStep arrays across steps: no step writes into an earlier one's arrays."""
+    controller = sc.make_controller()
+    q1, q2 = sc.initial_configuration()
+    controller.start(q1, q2, sc.closure_reference(0.0)[0])
+    rng = np.random.default_rng(8)
+    dt = 0.002
+    kept = []
+    for k in range(30):
+        T_ref, V_ref = sc.closure_reference(1.0 + k * dt)
+        noise = 0.02 * rng.normal(size=7) if k % 3 == 0 else 0.0       # some steps saturate
+        st = controller.step(1.0 + k * dt, q1 + noise, q2, T_ref, V_ref, dt)
+        kept.append((st, {f: getattr(st, f).copy() for f in FIELDS}))
+    for st, copies in kept:
+        for f in FIELDS:
+            np.testing.assert_array_equal(getattr(st, f), copies[f], err_msg=f)
+    # sigma_min, read late, is that of its own step's weighted Jacobian
+    st = kept[-1][0]
+    J_e = controller._J_e
+    assert st.sigma_min == pytest.approx(np.linalg.svd(J_e * np.sqrt(controller.ik.w_inv), compute_uv=False).min(),
+                                         rel=1e-9)
+    assert kept[0][0].sigma_min != st.sigma_min and st.damping == 0.0
+
+
 def test_strict_priority_tracks_as_well(sc: Scenario) -> None:
     sc.controller.priority = 'strict'
     controller = sc.make_controller()

@@ -8,7 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vm_control.ik import DampingSettings, ExtendedJacobianIk, damped_pinv, damped_solve, damping_for
+from vm_control.ik import (DampingSettings, ExtendedJacobianIk, SigmaMin, damped_pinv, damped_solve, damping_for,
+                           eigenvalues_exceed, gram_damping, smallest_singular_value)
 
 P, N_TASK, N_CLOSURE = 17, 3, 6         # the size of the paper's LWR + PA10 virtual robot
 M = N_TASK + N_CLOSURE
@@ -60,7 +61,7 @@ def test_damped_pinv_and_damped_solve_agree_with_the_closed_form() -> None:
     assert lam2 == 0.0
     y, sigma_min_2, _ = damped_solve(J, 1.0 / weights, v, DampingSettings())
     np.testing.assert_allclose(y, J_pinv @ v, atol=1e-11)
-    assert sigma_min_2 == sigma_min
+    assert float(sigma_min_2) == float(sigma_min)
 
 
 def test_solution_without_xi_has_the_least_weighted_norm() -> None:
@@ -123,7 +124,7 @@ def sweep(settings: DampingSettings, weights: np.ndarray) -> tuple[np.ndarray, n
         J_s[4] *= s
         y, sigma_min, _ = damped_solve(J_s, 1.0 / weights, v, settings)
         dqs.append(y)
-        sigmas.append(sigma_min)
+        sigmas.append(float(sigma_min))
     return scales, np.array(dqs), np.array(sigmas)
 
 
@@ -152,6 +153,76 @@ def test_damping_reported_in_the_result() -> None:
     assert res.sigma_min < 1e-6
     assert res.damping == pytest.approx(DampingSettings().damping_max, rel=1e-6)
     assert np.all(np.isfinite(res.dq))
+
+
+def near_singular_grams(seed: int, count: int) -> list[np.ndarray]:
+    """Gram matrices J W^-1 J^T with sigma_min from 0 through far above the threshold, many close to it."""
+    rng = np.random.default_rng(seed)
+    threshold = DampingSettings().sigma_threshold
+    grams = []
+    for k in range(count):
+        J = rng.normal(size=(M, P))
+        U, S, Vt = np.linalg.svd(J, full_matrices=False)
+        S[-1] = [0.0, threshold * (1.0 + rng.uniform(-1e-6, 1e-6)), rng.uniform(0.0, 2.0 * threshold),
+                 10.0 ** rng.uniform(-9.0, 0.0)][k % 4]
+        S[-2] = max(S[-2], S[-1])
+        J = (U * S) @ Vt
+        w_inv = 1.0 / rng.uniform(0.3, 3.0, P)
+        grams.append((J * w_inv) @ J.T)
+    return grams
+
+
+def test_the_cholesky_test_agrees_with_the_eigenvalues() -> None:
+    """A - t^2 I has a Cholesky factor exactly when sigma_min > t, but within rounding of the threshold."""
+    threshold = DampingSettings().sigma_threshold
+    for A in near_singular_grams(20, 400):
+        sigma_min = smallest_singular_value(A)
+        exceeds = eigenvalues_exceed(A.copy(), threshold ** 2)
+        if abs(sigma_min - threshold) > 1e-9:
+            assert exceeds == (sigma_min > threshold), sigma_min
+
+
+def test_gram_damping_equals_the_exact_damping_and_reads_sigma_min_lazily() -> None:
+    """lambda^2 from the Cholesky test equals damping_for(exact sigma_min), to rounding at the threshold."""
+    settings = DampingSettings()
+    for A in near_singular_grams(21, 400):
+        exact = smallest_singular_value(A)
+        sigma, lam2 = gram_damping(A, settings)
+        assert lam2 == pytest.approx(damping_for(exact, settings), abs=1e-15)
+        assert float(sigma) == exact                 # the same eigenvalue routine, read when asked
+        assert lam2 <= settings.damping_max ** 2 * 1e-6 or exact < settings.sigma_threshold
+
+
+def test_damping_is_continuous_across_the_threshold() -> None:
+    """No jump where the Cholesky test switches: lambda^2 is ~0 on both sides of sigma_min = threshold."""
+    settings = DampingSettings()
+    J, _, _, _ = random_problem(22)
+    U, S, Vt = np.linalg.svd(J, full_matrices=False)
+    lam2 = []
+    for s_min in settings.sigma_threshold * (1.0 + np.linspace(-1e-3, 1e-3, 201)):
+        S[-1] = s_min
+        J_s = (U * S) @ Vt
+        lam2.append(gram_damping(J_s @ J_s.T, settings)[1])
+    assert max(lam2) <= 2.1e-3 * settings.damping_max ** 2      # dmax^2 (1 - ratio^2) at ratio 1 - 1e-3
+    assert np.all(np.diff(lam2) <= 0.0)
+
+
+def test_sigma_min_is_computed_once_and_only_when_read() -> None:
+    A = np.diag([4.0, 1.0, 9.0])
+    sigma = SigmaMin(A)
+    A[1, 1] = 100.0             # not read yet: the eigenvalues are those of the matrix when first asked
+    assert float(sigma) == 2.0
+    A[0, 0] = 0.0               # read once: the value stays
+    assert float(sigma) == 2.0 and repr(sigma) == 'SigmaMin(2.0)'
+    assert float(SigmaMin(value=0.5)) == 0.5
+
+
+def test_unit_weights_give_the_same_result_as_explicit_ones() -> None:
+    J, v, _, xi = random_problem(23)
+    unit = solve(ExtendedJacobianIk(P, N_TASK), J, v, xi)
+    near = solve(ExtendedJacobianIk(P, N_TASK, np.full(P, 1.0 + 1e-15)), J, v, xi)
+    np.testing.assert_allclose(unit.dq, near.dq, rtol=1e-12, atol=1e-13)
+    assert unit.sigma_min == pytest.approx(near.sigma_min, rel=1e-12)
 
 
 # --- bounds (SNS) ----------------------------------------------------------------------------

@@ -135,3 +135,34 @@ def test_violations_counts_each_offending_joint_once() -> None:
 def test_margin_must_be_positive_and_finite(margin: float) -> None:
     with pytest.raises(ValueError, match='limit margins must be finite and > 0'):
         limits(margin=[margin])
+
+
+@HYPOTHESIS
+@given(seed=st.integers(0, 2 ** 32 - 1), infinite_fraction=st.floats(0.0, 0.5))
+def test_bounds_and_avoidance_equal_the_separate_calls_bit_for_bit(seed: int, infinite_fraction: float) -> None:
+    """The clear-of-margins shortcut changes nothing, also right at a margin's edge and in narrow ranges."""
+    lim = random_limits(seed, 12, infinite_fraction)
+    rng = np.random.default_rng(seed + 2)
+    finite_lower = np.where(np.isfinite(lim.lower), lim.lower, -5.0)
+    finite_upper = np.where(np.isfinite(lim.upper), lim.upper, 5.0)
+    edges = np.concatenate([finite_lower + lim.margin, finite_upper - lim.margin])
+    for q in [rng.uniform(finite_lower, finite_upper), 0.5 * (finite_lower + finite_upper),
+              rng.choice(edges, 12) * (1.0 + rng.uniform(-1e-12, 1e-12, 12))]:
+        lo, hi, push = lim.bounds_and_avoidance(q, 5.0)
+        lo_ref, hi_ref = lim.velocity_bounds(q)
+        np.testing.assert_array_equal(lo, lo_ref)
+        np.testing.assert_array_equal(hi, hi_ref)
+        np.testing.assert_array_equal(0.0 if push is None else push, lim.avoidance(q, 5.0))
+
+
+def test_bounds_and_avoidance_shortcut_only_when_clear_of_every_margin() -> None:
+    lim = limits(lower=[-1.0, -np.inf, -1.0], upper=[1.0, np.inf, 1.0], dq_max=[2.0, 3.0, np.inf],
+                 margin=[0.1, 0.1, 0.1])
+    lo, hi, push = lim.bounds_and_avoidance(np.array([0.0, 0.0, 0.0]), 5.0)
+    assert push is not None                   # joint 3: no speed limit but a position limit, a finite taper
+    lim = limits(lower=[-1.0, -np.inf], upper=[1.0, np.inf], dq_max=[2.0, np.inf], margin=[0.1, 0.1])
+    lo, hi, push = lim.bounds_and_avoidance(np.array([0.0, 1e9]), 5.0)
+    assert push is None and lo.tolist() == [-2.0, -np.inf] and hi.tolist() == [2.0, np.inf]
+    assert not hi.flags.writeable                         # the shared constant bounds cannot be changed
+    assert lim.bounds_and_avoidance(np.array([0.95, 0.0]), 5.0)[2] is not None    # inside a margin
+    assert lim.bounds_and_avoidance(np.array([np.nan, 0.0]), 5.0)[2] is not None

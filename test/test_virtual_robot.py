@@ -144,6 +144,18 @@ def test_does_not_alias_between_calls(arms) -> None:
     np.testing.assert_array_equal(Ja, Ja_copy)
 
 
+def test_kinematics_into_writes_the_jacobian_into_rows_of_a_larger_array(arms) -> None:
+    vr = make_vr(arms, 'lwr_pa10', 'skew', 'random')
+    q_r = random_q_r(vr, np.random.default_rng(7))
+    J_e = np.full((9, vr.p), 7.0)
+    T = vr.kinematics_into(q_r, J_e[3:])
+    T_ref, J_ref = vr.kinematics(q_r)
+    np.testing.assert_array_equal(T, T_ref)
+    np.testing.assert_array_equal(J_e[3:], J_ref)
+    np.testing.assert_array_equal(J_e[:3], 7.0)
+    np.testing.assert_allclose(J_ref, vr.parts_kinematics(q_r).J_r, atol=1e-12)
+
+
 # --- defaults and the scenario ---------------------------------------------------------------
 
 def test_default_grasps_are_identity_and_rx_pi(arms) -> None:

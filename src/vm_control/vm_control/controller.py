@@ -13,7 +13,7 @@ import numpy as np
 
 from vm_control.errors import ConfigError
 from vm_control.frames import orientation_error
-from vm_control.ik import ExtendedJacobianIk
+from vm_control.ik import ExtendedJacobianIk, SigmaMin
 from vm_control.limits import JointLimits
 from vm_control.virtual_robot import VirtualRobot
 
@@ -41,7 +41,7 @@ class NullSpaceSettings:
     limit_gain: float = 5.0
 
 
-@dataclass
+@dataclass(slots=True)
 class ControlStep:
     """What one step computed: commands, the state it integrated and what it saw."""
 
@@ -54,9 +54,13 @@ class ControlStep:
     T_b1_b2: np.ndarray       # closure actual: FK of the virtual robot (measured q1, q2)
     e_p: np.ndarray           # closure position error [m], base 1
     e_o: np.ndarray           # closure orientation (quaternion) error [rad], base 1
-    sigma_min: float
+    sigma: SigmaMin           # the IK's sigma_min, evaluated when read
     damping: float
     saturated: int
+
+    @property
+    def sigma_min(self) -> float:
+        return float(self.sigma)
 
     @property
     def closure_error_m(self) -> float:
@@ -86,9 +90,18 @@ class VmController:
         self.q_rest = q_rest
         self._rest_gain = np.full(vr.p, nullspace.rest_gain)
         self._rest_gain[vr.s0] = 0.0          # no posture pull on the virtual joints
-        self._n_task = vr.mechanism.task_dim
-        self._J_e = np.zeros((self._n_task + 6, vr.p))      # [J0*; J_r], J0* = [0 J0 0]
-        self._v_e = np.zeros(self._n_task + 6)
+        n = self._n_task = vr.mechanism.task_dim
+        self._J_e = np.zeros((n + 6, vr.p))      # [J0*; J_r], J0* = [0 J0 0]
+        self._J_r = self._J_e[n:]
+        self._v_e = np.zeros(n + 6)
+        # gains of the errors [x0_ref - x0; e_p; e_o] in v_e
+        self._kp = np.array([gains.task_kp] * n + [gains.closure_kp] * 3 + [gains.closure_ko] * 3)
+        self._v_task, self._v_closure = self._v_e[:n], self._v_e[n:]
+        # the 'joints' task has the constant J0 = I: written once
+        self._J0_constant = vr.mechanism.task == 'joints'
+        if self._J0_constant:
+            self._J_e[:n, vr.s0] = vr.mechanism.task_at(np.zeros(vr.n0))[1]
+        self._q_r = np.empty(vr.p)
         self.q0: np.ndarray | None = None
         self.x0_start: np.ndarray | None = None
 
@@ -124,33 +137,48 @@ class VmController:
         """
         if self.q0 is None:
             raise RuntimeError('VmController.step before start(): q0 is unknown')
-        vr, g, n = self.vr, self.gains, self._n_task
-        J_e, v_e = self._J_e, self._v_e
-        q_r = np.concatenate([q1, self.q0, q2])
-        T, J_e[n:] = vr.kinematics(q_r)
-
-        x0, J_e[:n, vr.s0] = vr.mechanism.task_at(self.q0)
+        vr, n, J_e = self.vr, self._n_task, self._J_e
+        q_r = self._q_r             # internal: nothing that the step returns refers to it
+        q_r[vr.s1], q_r[vr.s0], q_r[vr.s2] = q1, self.q0, q2
+        T = vr.kinematics_into(q_r, self._J_r)
+        x0, J0 = vr.mechanism.task_at(self.q0)
+        if not self._J0_constant:
+            J_e[:n, vr.s0] = J0
         x0_ref, v0_ref = self.trajectory.sample(t, self.x0_start)
-        v_e[:n] = scale * v0_ref + g.task_kp * (x0_ref - x0)
-
-        e_p = T_ref[:3, 3] - T[:3, 3]
-        e_o = orientation_error(T_ref[:3, :3], T[:3, :3])
-        v_e[n:n + 3] = V_ref[:3] + g.closure_kp * e_p
-        v_e[n + 3:] = V_ref[3:] + g.closure_ko * e_o
+        errors = self._errors(x0_ref, x0, T_ref, T)
+        v_e = self._task_velocity(errors, v0_ref, V_ref, scale)
         closure_scale = scale if closure_scale is None else closure_scale
         fade = max(scale, closure_scale)        # the joint velocities' scale; row blocks relative to it
         if fade != 1.0 and fade > 0.0:
             v_e[:n] *= scale / fade
             v_e[n:] *= closure_scale / fade
 
-        xi = self._rest_gain * (self.q_rest - q_r) + self.limits.avoidance(q_r, self.nullspace.limit_gain)
-        lo, hi = self.limits.velocity_bounds(q_r)
+        lo, hi, avoidance = self.limits.bounds_and_avoidance(q_r, self.nullspace.limit_gain)
+        xi = self._rest_gain * (self.q_rest - q_r)
+        if avoidance is not None:
+            xi += avoidance
         res = self.ik.solve(J_e, v_e, xi, lo, hi)
+        dq = res.dq
         if fade != 1.0:
-            res.dq *= fade
+            dq *= fade
 
-        dq0 = res.dq[vr.s0]
+        dq0 = dq[vr.s0]
         self.q0 = self.q0 + dq0 * dt
-        return ControlStep(dq1=res.dq[vr.s1], dq2=res.dq[vr.s2], dq0=dq0, q0=self.q0, x0_ref=x0_ref,
-                           x0=x0.copy(), T_b1_b2=T, e_p=e_p, e_o=e_o,
-                           sigma_min=res.sigma_min, damping=res.damping, saturated=res.saturated)
+        return ControlStep(dq[vr.s1], dq[vr.s2], dq0, self.q0, x0_ref, x0.copy(), T, errors[n:n + 3], errors[n + 3:],
+                           res.sigma, res.damping, res.saturated)
+
+    def _errors(self, x0_ref: np.ndarray, x0: np.ndarray, T_ref: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """[x0_ref - x0; e_p; e_o] in a new array: the task error and the closure errors (base 1)."""
+        n = self._n_task
+        errors = np.empty(n + 6)
+        np.subtract(x0_ref, x0, out=errors[:n])
+        np.subtract(T_ref[:3, 3], T[:3, 3], out=errors[n:n + 3])
+        errors[n + 3:] = orientation_error(T_ref[:3, :3], T[:3, :3])
+        return errors
+
+    def _task_velocity(self, errors: np.ndarray, v0_ref: np.ndarray, V_ref: np.ndarray, scale: float) -> np.ndarray:
+        """v_e: feed-forward + P for both row blocks (the gains' product first, as the sums commute)."""
+        np.multiply(self._kp, errors, out=self._v_e)
+        self._v_task += v0_ref if scale == 1.0 else scale * v0_ref
+        self._v_closure += V_ref
+        return self._v_e

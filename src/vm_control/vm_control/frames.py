@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -38,13 +40,14 @@ def orientation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
     ``2 sign(w) vec(Q_ref Q^-1)``: the vector part of the error quaternion, on the short way
     round, scaled so that it equals the rotation vector for small errors (Siciliano et al. 3.7.3).
     """
-    R_err = R_ref @ R.T
-    trace = R_err[0, 0] + R_err[1, 1] + R_err[2, 2]
+    R_err = R_ref.dot(R.T)
+    # plain floats: a dozen numpy calls on 3x3 values cost more than the arithmetic
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R_err.ravel().tolist()
+    trace = r00 + r11 + r22
     if trace > -0.9:
         # w = sqrt(1 + trace) / 2 >= 0.16 and R - R^T = 4 w S(vec): no quaternion object needed
-        w = 0.5 * np.sqrt(1.0 + trace)
-        return np.array([R_err[2, 1] - R_err[1, 2], R_err[0, 2] - R_err[2, 0],
-                         R_err[1, 0] - R_err[0, 1]]) / (2.0 * w)
+        two_w = math.sqrt(1.0 + trace)
+        return np.array([(r21 - r12) / two_w, (r02 - r20) / two_w, (r10 - r01) / two_w])
     q = pin.Quaternion(R_err)
     vec = np.array([q.x, q.y, q.z])
     return 2.0 * vec if q.w >= 0.0 else -2.0 * vec

@@ -12,11 +12,15 @@ which is ``J_e# x_e_dot + N_e xi`` with ``N_e = I - J_e# J_e``. Beyond the paper
 * a strict-priority variant: the closure rows first, the mechanism task in their null space.
 
 The small dense algebra calls LAPACK directly (scipy.linalg.lapack): numpy.linalg's per-call
-overhead is larger than the 9 x 9 factorisations themselves.
+overhead is larger than the 9 x 9 factorisations themselves. For the same reason products are
+``ndarray.dot`` (half the cost of ``@`` at this size, same BLAS call) and ``count_nonzero`` replaces
+``all()``.
 """
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,13 +37,45 @@ class DampingSettings:
     damping_max: float = 0.04       # [-] lambda at sigma_min = 0
 
 
-@dataclass
+def smallest_singular_value(A: np.ndarray) -> float:
+    """sigma_min of J W^-1/2 from its Gram matrix A = J W^-1 J^T (the square root of A's least eigenvalue)."""
+    return float(np.sqrt(max(lapack.dsyevd(A, compute_v=0)[0][0], 0.0)))
+
+
+class SigmaMin:
+    """sigma_min of a solve, from its Gram matrix when first read.
+
+    The solve needs the value itself only near a singularity (see ``gram_damping``); elsewhere the
+    eigenvalues, the dearest part of a step, are computed for whoever reads it, and at most once.
+    """
+
+    __slots__ = ('_gram', '_value')
+
+    def __init__(self, gram: np.ndarray | None = None, value: float | None = None) -> None:
+        self._gram = gram           # owned: no one writes to it after the solve
+        self._value = value
+
+    def __float__(self) -> float:
+        if self._value is None:
+            self._value = smallest_singular_value(self._gram)
+            self._gram = None
+        return self._value
+
+    def __repr__(self) -> str:
+        return f'SigmaMin({float(self)!r})'
+
+
+@dataclass(slots=True)
 class IkResult:
     dq: np.ndarray          # (p,) joint velocities [rad/s or m/s]
-    sigma_min: float        # smallest singular value of the (top-priority) weighted Jacobian
+    sigma: SigmaMin         # smallest singular value of the (top-priority) weighted Jacobian, read lazily
     damping: float          # lambda in use
     saturated: int          # joints frozen at a bound this step
     scale: float            # uniform scale applied at the end (1 = none)
+
+    @property
+    def sigma_min(self) -> float:
+        return float(self.sigma)
 
 
 def damping_for(sigma_min: float, settings: DampingSettings) -> float:
@@ -50,34 +86,67 @@ def damping_for(sigma_min: float, settings: DampingSettings) -> float:
     return settings.damping_max ** 2 * (1.0 - ratio * ratio)
 
 
-def damped_solve(J: np.ndarray, w_inv: np.ndarray, rhs: np.ndarray,
-                 settings: DampingSettings) -> tuple[np.ndarray, float, float]:
-    """y such that J y ~= rhs with min y^T W y, damped. Returns (y, sigma_min, lambda^2)."""
-    JW = J * w_inv
-    A = JW @ J.T
-    eigenvalues = lapack.dsyevd(A, compute_v=0)[0]
-    sigma_min = float(np.sqrt(max(eigenvalues[0], 0.0)))
-    lam2 = damping_for(sigma_min, settings)
+@functools.lru_cache(maxsize=16)
+def _scaled_identity(m: int, value: float) -> np.ndarray:
+    identity = value * np.eye(m)
+    identity.flags.writeable = False
+    return identity
+
+
+def eigenvalues_exceed(A: np.ndarray, floor: float) -> bool:
+    """Whether every eigenvalue of the symmetric A exceeds floor: A - floor I has a Cholesky factor."""
+    return lapack.dpotrf(A - _scaled_identity(A.shape[0], floor), overwrite_a=1)[1] == 0
+
+
+def gram_damping(A: np.ndarray, settings: DampingSettings) -> tuple[SigmaMin, float]:
+    """(sigma_min, lambda^2) for the Gram matrix A = J W^-1 J^T of a solve.
+
+    sigma_min >= sigma_threshold, hence no damping, exactly when A - sigma_threshold^2 I is positive
+    definite, which one Cholesky factorisation tells at an eighth of an eigen-decomposition's cost; the
+    eigenvalues are needed now only otherwise. Rounding can misjudge the test only for sigma_min within
+    ~m eps |A| / sigma_threshold of the threshold, where the exact lambda^2 is as small (it is continuous
+    and 0 at the threshold).
+    """
+    threshold = settings.sigma_threshold
+    if threshold <= 0.0 or settings.damping_max == 0.0 or eigenvalues_exceed(A, threshold * threshold):
+        return SigmaMin(A), 0.0
+    sigma_min = smallest_singular_value(A)
+    return SigmaMin(value=sigma_min), damping_for(sigma_min, settings)
+
+
+def _damped_gram_solve(A: np.ndarray, rhs: np.ndarray, lam2: float) -> np.ndarray:
+    """x = (A + lambda^2 I)^-1 rhs by Cholesky; least squares if A is singular and undamped (threshold 0)."""
     if lam2 > 0.0:
         A = A + lam2 * np.eye(A.shape[0])
-    c, x, info = lapack.dposv(A, rhs)
-    if info != 0:   # singular and undamped (threshold 0): fall back to least squares
+    x, info = lapack.dposv(A, rhs)[1:]
+    if info != 0:
         x = np.linalg.lstsq(A, rhs, rcond=None)[0]
-    return JW.T @ x, sigma_min, lam2
+    return x
 
 
-def damped_pinv(J: np.ndarray, w_inv: np.ndarray, settings: DampingSettings) -> tuple[np.ndarray, float, float]:
+def damped_solve(J: np.ndarray, w_inv: np.ndarray | None, rhs: np.ndarray,
+                 settings: DampingSettings) -> tuple[np.ndarray, SigmaMin, float]:
+    """y such that J y ~= rhs with min y^T W y, damped (w_inv None: W = I). Returns (y, sigma_min, lambda^2)."""
+    JW = J if w_inv is None else J * w_inv
+    A = JW.dot(J.T)
+    sigma, lam2 = gram_damping(A, settings)
+    return JW.T.dot(_damped_gram_solve(A, rhs, lam2)), sigma, lam2
+
+
+def damped_pinv(J: np.ndarray, w_inv: np.ndarray, settings: DampingSettings) -> tuple[np.ndarray, SigmaMin, float]:
     """The full damped weighted inverse J# (p x m); for the strict-priority variant and for tests."""
     JW = J * w_inv
-    A = JW @ J.T
-    eigenvalues = lapack.dsyevd(A, compute_v=0)[0]
-    sigma_min = float(np.sqrt(max(eigenvalues[0], 0.0)))
-    lam2 = damping_for(sigma_min, settings)
-    A = A + lam2 * np.eye(A.shape[0])
-    c, X, info = lapack.dposv(A, JW)
-    if info != 0:
-        X = np.linalg.lstsq(A, JW, rcond=None)[0]
-    return X.T, sigma_min, lam2
+    A = JW.dot(J.T)
+    sigma, lam2 = gram_damping(A, settings)
+    return _damped_gram_solve(A, JW, lam2).T, sigma, lam2
+
+
+_count_nonzero = np._core.multiarray.count_nonzero     # without the array-function dispatch: a fifth of the cost
+
+
+def _within(dq: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """lo <= dq <= hi everywhere (False for NaN)."""
+    return _count_nonzero(dq <= hi) + _count_nonzero(dq >= lo) == 2 * dq.shape[0]
 
 
 class ExtendedJacobianIk:
@@ -93,15 +162,22 @@ class ExtendedJacobianIk:
         self.p = p
         self.n_task = n_task
         self.w_inv = 1.0 / weights
+        self._w_inv_or_none = None if np.all(weights == 1.0) else self.w_inv     # W = I: J W^-1 = J, no product
         self.priority = priority
         self.damping = damping
         self.max_saturations = p if max_saturations is None else max_saturations
 
     def solve(self, J_e: np.ndarray, v_e: np.ndarray, xi: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> IkResult:
         """dq within [lo, hi] (lo <= 0 <= hi) for the extended task velocity v_e and free vector xi."""
-        dq, sigma_min, lam2 = self._solve_once(J_e, v_e, xi, self.w_inv)
-        if (dq <= hi).all() and (dq >= lo).all():     # the common case: no limit in the way
-            return IkResult(dq=dq, sigma_min=sigma_min, damping=float(np.sqrt(lam2)), saturated=0, scale=1.0)
+        dq, sigma, lam2 = self._solve_once(J_e, v_e, xi, self._w_inv_or_none)
+        if _within(dq, lo, hi):         # the common case: no limit in the way
+            return IkResult(dq, sigma, math.sqrt(lam2), 0, 1.0)
+        dq, saturated, scale = self._saturate(J_e, v_e, xi, lo, hi, dq)
+        return IkResult(dq, sigma, math.sqrt(lam2), saturated, scale)
+
+    def _saturate(self, J_e: np.ndarray, v_e: np.ndarray, xi: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  dq: np.ndarray) -> tuple[np.ndarray, int, float]:
+        """Freeze the joints out of bounds one by one, then scale what is still out: (dq, saturated, scale)."""
         w_inv = self.w_inv.copy()
         xi = xi.copy()
         fixed = np.zeros(self.p, dtype=bool)
@@ -120,29 +196,31 @@ class ExtendedJacobianIk:
             if fixed.all():
                 dq = xi.copy()
                 break
-            dq, _, _ = self._solve_once(J_e, v_e, xi, w_inv)
+            dq = self._solve_once(J_e, v_e, xi, w_inv)[0]
         scale = 1.0
         over_hi, over_lo = dq > hi, dq < lo
         if over_hi.any() or over_lo.any():
             ratios = np.concatenate([hi[over_hi] / dq[over_hi], lo[over_lo] / dq[over_lo]])
             scale = float(np.clip(ratios.min(), 0.0, 1.0))
             dq = np.clip(dq * scale, lo, hi)
-        return IkResult(dq=dq, sigma_min=sigma_min, damping=float(np.sqrt(lam2)), saturated=saturated, scale=scale)
+        return dq, saturated, scale
 
     def _solve_once(self, J_e: np.ndarray, v_e: np.ndarray, xi: np.ndarray,
-                    w_inv: np.ndarray) -> tuple[np.ndarray, float, float]:
+                    w_inv: np.ndarray | None) -> tuple[np.ndarray, SigmaMin, float]:
         if self.priority == 'extended':
-            y, sigma_min, lam2 = damped_solve(J_e, w_inv, v_e - J_e @ xi, self.damping)
-            return xi + y, sigma_min, lam2
+            dq, sigma, lam2 = damped_solve(J_e, w_inv, v_e - J_e.dot(xi), self.damping)
+            dq += xi
+            return dq, sigma, lam2
         return self._solve_strict(J_e, v_e, xi, w_inv)
 
     def _solve_strict(self, J_e: np.ndarray, v_e: np.ndarray, xi: np.ndarray,
-                      w_inv: np.ndarray) -> tuple[np.ndarray, float, float]:
+                      w_inv: np.ndarray | None) -> tuple[np.ndarray, SigmaMin, float]:
         """Closure first; the task with what the closure leaves: dq = dq1 + (J2 N1)# (v2 - J2 dq1), xi in both null spaces."""
+        w_inv = self.w_inv if w_inv is None else w_inv
         J_task, J_closure = J_e[:self.n_task], J_e[self.n_task:]
         v_task, v_closure = v_e[:self.n_task], v_e[self.n_task:]
-        J1_pinv, sigma_min, lam2 = damped_pinv(J_closure, w_inv, self.damping)
+        J1_pinv, sigma, lam2 = damped_pinv(J_closure, w_inv, self.damping)
         N1 = np.eye(self.p) - J1_pinv @ J_closure
         dq1 = J1_pinv @ (v_closure - J_closure @ xi) + xi
-        y, _, _ = damped_solve(J_task @ N1, w_inv, v_task - J_task @ dq1, self.damping)
-        return dq1 + y, sigma_min, lam2
+        y = damped_solve(J_task @ N1, w_inv, v_task - J_task @ dq1, self.damping)[0]
+        return dq1 + y, sigma, lam2

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 _clip = np._core.umath.clip     # the ufunc: a third of np.clip's per-call cost on 17 values
+_count_nonzero = np._core.multiarray.count_nonzero     # without the array-function dispatch
+CLEAR = 1e-6    # [-] relative: "clear of a margin" keeps this share of the margin in hand against rounding
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,13 @@ class JointLimits:
         middle = 0.5 * (np.where(narrow, self.lower, 0.0) + np.where(narrow, self.upper, 0.0))
         object.__setattr__(self, '_soft_lower', np.where(narrow, middle, soft_lower))
         object.__setattr__(self, '_soft_upper', np.where(narrow, middle, soft_upper))
+        # clear of both margins, the bounds are +-dq_max and the avoidance 0, exactly; not so for a joint with
+        # no speed limit but a finite position limit (its bound is a finite taper): never clear
+        clear = self.margin * (1.0 + CLEAR)
+        tapered = ~np.isfinite(self.dq_max) & (np.isfinite(self.lower) | np.isfinite(self.upper))
+        object.__setattr__(self, '_clear_lower', np.where(tapered, np.inf, self.lower + clear))
+        object.__setattr__(self, '_clear_upper', np.where(tapered, -np.inf, self.upper - clear))
+        object.__setattr__(self, '_full_speed', (_read_only(-self.dq_max), _read_only(self.dq_max)))
 
     def velocity_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) with lo <= 0 <= hi: velocity limits, tapered to 0 at the position limits."""
@@ -49,8 +58,24 @@ class JointLimits:
         # clip(q, soft limits) - q = depth into the lower margin minus depth into the upper one
         return gain * (_clip(q, self._soft_lower, self._soft_upper) - q)
 
+    def bounds_and_avoidance(self, q: np.ndarray, gain: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``velocity_bounds(q)`` and ``avoidance(q, gain)``, or None for an avoidance of exactly 0 (hot path).
+
+        When every joint is clear of its margins, two comparisons replace the nine array operations:
+        the bounds are then the constant (read-only) +-dq_max.
+        """
+        if _count_nonzero(q >= self._clear_lower) + _count_nonzero(q <= self._clear_upper) == 2 * q.shape[0]:
+            return *self._full_speed, None
+        return *self.velocity_bounds(q), self.avoidance(q, gain)
+
     def violations(self, q: np.ndarray, dq: np.ndarray, tol: float = 1e-9) -> int:
         """How many joints are beyond a position limit or a velocity limit."""
         beyond_position = (q < self.lower - tol) | (q > self.upper + tol)
         beyond_velocity = np.abs(dq) > self.dq_max * (1.0 + tol)
         return int(np.count_nonzero(beyond_position | beyond_velocity))
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a

@@ -61,6 +61,9 @@ class WoolWinding:
             raise ConfigError(f'wool_winding: radius and ramp_s must be finite and >= 0, got {self.radius}, {self.ramp_s}')
         if not np.isfinite(self.z_amplitude):
             raise ConfigError(f'wool_winding.z_amplitude: must be finite, got {self.z_amplitude}')
+        # angular rates [rad/s] of the circle and of the z motion, computed once
+        object.__setattr__(self, '_w', (-1.0 if self.clockwise else 1.0) * 2.0 * math.pi / self.period_s)
+        object.__setattr__(self, '_wz', 2.0 * math.pi / self.z_period_s)
 
     @property
     def dim(self) -> int:
@@ -70,11 +73,8 @@ class WoolWinding:
     def sample(self, t: float, x_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Task reference (x, y, z) [m] and its velocity [m/s] at t [s] after the start."""
         Phi, s = ramped_phase(t, self.ramp_s)
-        sign = -1.0 if self.clockwise else 1.0
-        w = sign * 2.0 * math.pi / self.period_s
+        w, wz, r, a = self._w, self._wz, self.radius, self.z_amplitude
         phi, dphi = w * Phi, w * s
-        wz = 2.0 * math.pi / self.z_period_s
-        r, a = self.radius, self.z_amplitude
         c, sn = math.cos(phi), math.sin(phi)
         x = x_start + np.array([r * (c - 1.0), r * sn, a * (1.0 - math.cos(wz * Phi)) / 2.0])
         v = np.array([-r * sn * dphi, r * c * dphi, a * wz * math.sin(wz * Phi) * s / 2.0])

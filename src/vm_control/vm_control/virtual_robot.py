@@ -71,9 +71,10 @@ class VirtualRobot:
         self.chain_model = self._build_chain_model()
         self._chain_data = self.chain_model.createData()
         self._base2_frame = self.chain_model.getFrameId('base2')
-        # chain-model joint order is q1, q0, q2 reversed
+        # chain-model joint order is q1, q0, q2 reversed (n0 >= 1: the slice's stop is never -1)
         self._to_chain = np.r_[np.arange(self.n1 + self.n0), np.arange(self.p - 1, self.n1 + self.n0 - 1, -1)]
-        self._from_chain = np.argsort(self._to_chain)
+        self._s10 = slice(0, self.n1 + self.n0)
+        self._s2_reversed = slice(self.p - 1, self.n1 + self.n0 - 1, -1)
 
     def _build_chain_model(self) -> pin.Model:
         """Arm 1, the mechanism and arm 2 reversed, as one Pinocchio model from base 1 to base 2.
@@ -146,11 +147,19 @@ class VirtualRobot:
 
     def kinematics(self, q_r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(T(q_r), J_r) from the chain model in one pass; no validation (hot path)."""
+        J_r = np.empty((6, self.p))
+        return self.kinematics_into(q_r, J_r), J_r
+
+    def kinematics_into(self, q_r: np.ndarray, J_r: np.ndarray) -> np.ndarray:
+        """T(q_r), writing J_r into the given (6, p) array (e.g. rows of the extended Jacobian)."""
         model, data = self.chain_model, self._chain_data
         pin.computeJointJacobians(model, data, q_r[self._to_chain])
         T = pin.updateFramePlacement(model, data, self._base2_frame).homogeneous
         J = pin.getFrameJacobian(model, data, self._base2_frame, _LWA)
-        return T, J[:, self._from_chain]
+        # back from chain order: two slice copies are cheaper than a fancy-indexed gather
+        J_r[:, self._s10] = J[:, self._s10]
+        J_r[:, self.s2] = J[:, self._s2_reversed]
+        return T
 
     def object_pose(self, T0s: np.ndarray) -> np.ndarray:
         """T0 = T01 T0* T02 (4x4), arm-2 flange in the arm-1 flange frame."""
