@@ -86,7 +86,7 @@ from vm_control.launch_spec import apply_sets, node_command, read_launch
 from vm_control.scenario import load_scenario
 from vm_fri_mock.fri import (CMD_DATAGRAM_ID, CMD_SIZE, LBR_MNJ, FriControl, FriQuality, FriState, MsrDatagram,
                              decode_cmd, decode_msr, encode_msr)
-from vm_fri_mock.realtime import make_thread_realtime
+from vm_msgs_py.realtime import make_thread_realtime
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 SCENARIO = REPO / 'config' / 'scenarios' / 'exp1_dual_lwr_wool.yaml'

@@ -134,7 +134,7 @@ class Echo:
 
     def run(self, realtime: int = 0) -> None:
         if realtime:
-            from vm_fri_mock.realtime import make_thread_realtime
+            from vm_msgs_py.realtime import make_thread_realtime
             refused = make_thread_realtime(realtime)
             if refused:
                 print(f'echo: {refused}', file=sys.stderr)

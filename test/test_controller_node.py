@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import pathlib
+import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -171,6 +176,8 @@ def test_no_command_moves_before_both_arms_report(rig_factory):
     ({'gains.task_kp': -1.0}, 'task_kp'),
     ({'weights': [1.0, 2.0]}, 'weights'),
     ({'stale_cycles': 0}, 'stale_cycles'),
+    ({'realtime_priority': 100}, 'realtime_priority'),
+    ({'closure_ramp_s': -0.1}, 'closure_ramp_s'),
 ])
 def test_bad_parameters_are_refused_naming_them(params, match):
     context = rclpy.Context()
@@ -218,3 +225,36 @@ def test_a_string_for_a_float_parameter_is_refused():
             ControllerNode(context=context, parameter_overrides=overrides)
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def fifo_allowed() -> bool:
+    """Whether this user may use SCHED_FIFO (tried on a short-lived thread)."""
+    from vm_msgs_py.realtime import make_thread_realtime
+    result = []
+    thread = threading.Thread(target=lambda: result.append(make_thread_realtime(1) is None))
+    thread.start()
+    thread.join()
+    return result[0]
+
+
+def test_realtime_priority_puts_the_control_ticks_under_sched_fifo():
+    """The vm-controller process's executor thread (its main thread) runs SCHED_FIFO at the priority,
+    or, where the user may not, keeps normal scheduling and says so."""
+    exe = pathlib.Path(sys.executable).parent / 'vm-controller'
+    proc = subprocess.Popen([str(exe), '--ros-args', '-p', f'scenario_file:={EXP1}', '-p', 'realtime_priority:=30'],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    allowed = fifo_allowed()
+    try:
+        if allowed:
+            deadline = time.monotonic() + 60.0
+            while os.sched_getscheduler(proc.pid) != os.SCHED_FIFO:
+                assert proc.poll() is None and time.monotonic() < deadline, 'not SCHED_FIFO'
+                time.sleep(0.1)
+            assert os.sched_getparam(proc.pid).sched_priority == 30
+        else:
+            time.sleep(5.0)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=30)[0]
+    assert proc.returncode == 0, out
+    assert ('control ticks keep normal scheduling: SCHED_FIFO 30 refused' in out) != allowed, out

@@ -89,7 +89,13 @@ def test_record_topics_expand_table_keys_per_arm(tmp_path):
     cmd = launch_spec.record_command(spec, tmp_path / 'bag')
     assert cmd[0] == os.path.join(sys.prefix, 'lib', 'vm_control', 'vm-record')     # ros2 run's place
     assert cmd[1:] == ['-o', str(tmp_path / 'bag'), '--custom-data', f'vm.scenario={spec.scenario_path}',
-                       '--topics', *spec.record.topics]
+                       '--executor', 'events', '--topics', *spec.record.topics]
+    launch['record']['executor'] = 'single'        # source timestamps as publish_time, at more CPU
+    spec = launch_spec.load_launch(write_scenario(tmp_path, launch))
+    assert launch_spec.record_command(spec, tmp_path / 'bag')[5:7] == ['--executor', 'single']
+    launch['record']['executor'] = 'multi'
+    with pytest.raises(ConfigError, match="executor: expected 'events' or 'single'"):
+        launch_spec.load_launch(write_scenario(tmp_path, launch))
 
 
 def test_other_arm_namespaces_reach_the_table_topics_and_vm_record(tmp_path):

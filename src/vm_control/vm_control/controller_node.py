@@ -27,6 +27,7 @@ from vm_control.supervisor import SafetySupervisor
 from vm_msgs_py.conversions import (arrays_to_joint_state, float64_array_to_msg, joint_state_to_arrays,
                                     matrix_to_pose_stamped, odometry_to_matrix_twist)
 from vm_msgs_py.node_runner import run_node
+from vm_msgs_py.realtime import make_thread_realtime
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.topics import qos_profile, topic_name, topic_spec
 
@@ -77,6 +78,11 @@ class ControllerNode(Node):
         self.cmd_msgs = {key: float64_array_to_msg(np.zeros(arm.model.nq))
                          for key, arm in (('arm1', s.scenario.arm1), ('arm2', s.scenario.arm2))}
         self.timer = self.create_timer(self.period_s, self._tick)
+        if s.realtime_priority:
+            # the executor thread runs the ticks (and the timer thread the executor starts inherits it)
+            refused = make_thread_realtime(s.realtime_priority)
+            if refused:
+                self.get_logger().warning(f'control ticks keep normal scheduling: {refused}')
         self.get_logger().info(f'{s.scenario.name}: {s.rate_hz:g} Hz, priority {s.priority}, '
                                f'closure reference from {"/base/odom" if s.use_odometry else "the scenario (fixed)"}')
 

@@ -35,6 +35,7 @@ class ControllerSetup:
     use_odometry: bool
     odom_timeout_s: float
     state_divider: int
+    realtime_priority: int         # SCHED_FIFO priority of the executor thread (0: normal scheduling)
     base1_frame: str
     task_names: list[str]
 
@@ -103,6 +104,8 @@ def declare_and_build(node: Node) -> ControllerSetup:
         'closure_ramp_s': (param('closure_ramp_s', 0.05), lambda v: 0.0 <= v <= 10.0, '0 to 10 [s]'),
         'odom_timeout_s': (param('odom_timeout_s', 0.1), lambda v: 0.0 < v <= 5.0, '> 0 and <= 5 [s]'),
         'state_divider': (param('state_divider', 10), lambda v: v >= 1, 'an integer >= 1 [ticks]'),
+        'realtime_priority': (param('realtime_priority', 0), lambda v: 0 <= v <= 99,
+                              'an integer 0..99 (SCHED_FIFO priority; 0: normal scheduling)'),
     }
     for name, (value, ok, expected) in checks.items():
         if not ok(value):
@@ -116,5 +119,6 @@ def declare_and_build(node: Node) -> ControllerSetup:
         resume_ramp_s=checks['resume_ramp_s'][0], closure_ramp_s=checks['closure_ramp_s'][0],
         require_command_mode=param('require_command_mode', True),
         use_odometry=use_odometry, odom_timeout_s=checks['odom_timeout_s'][0],
-        state_divider=checks['state_divider'][0], base1_frame=param('base1_frame', f'{sc.arm1.namespace}_base'),
+        state_divider=checks['state_divider'][0], realtime_priority=checks['realtime_priority'][0],
+        base1_frame=param('base1_frame', f'{sc.arm1.namespace}_base'),
         task_names=sc.task_names)

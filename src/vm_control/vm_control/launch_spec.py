@@ -16,6 +16,7 @@
       record:                                  # used by vm-launch --record DIR (all optional)
         topics: [joint_states, /base/odom]     # table keys (per arm expanded) or absolute names
         command: [vm-record]                   # argv prefix of the recorder (tests: a helper)
+        executor: events                       # vm-record --executor: events (less CPU) or single (source stamps)
       topics: {/extra/topic: std_msgs/msg/String}   # topics outside vm_msgs_py's table
 
 Placeholders in string values, ``params_file``, ``args``, ``ros_args`` and ``cmd``: ``$(scenario)``
@@ -92,6 +93,9 @@ class NodeSpec:
 class RecordSpec:
     topics: Optional[tuple[str, ...]] = None       # absolute names; None: the recorder's default
     command: tuple[str, ...] = DEFAULT_RECORD_COMMAND
+    # vm-record's --executor: 'events' takes half the CPU of 'single' at the suite's ~2700
+    # messages/s (on the machine that also runs the controller), but publish_time = receive time
+    executor: str = 'events'
 
 
 @dataclass(frozen=True)
@@ -158,11 +162,14 @@ def read_launch(raw: Optional[dict], scenario_path: str | pathlib.Path,
     if rs is not None:
         raw_topics = rs.get('topics', list, None)
         command = rs.get('command', list, list(DEFAULT_RECORD_COMMAND))
+        executor = rs.get('executor', str, RecordSpec.executor)
         rs.done()
         if not command or not all(isinstance(c, str) for c in command):
             raise rs.error('command', f'expected a non-empty list of strings, got {command!r}')
+        if executor not in ('events', 'single'):
+            raise rs.error('executor', f"expected 'events' or 'single' (vm-record --executor), got {executor!r}")
         names = None if raw_topics is None else _record_topics(raw_topics, arms, topics, rs)
-        record = RecordSpec(names, tuple(expand(c, 'launch.record.command') for c in command))
+        record = RecordSpec(names, tuple(expand(c, 'launch.record.command') for c in command), executor)
     top.done()
     return LaunchSpec(path, nodes, record, topics, arms or ())
 
@@ -255,8 +262,8 @@ def write_params_file(node: NodeSpec, params_dir: str | pathlib.Path) -> str:
 
 def record_command(spec: LaunchSpec, out_dir: str | pathlib.Path,
                    command: Optional[Sequence[str]] = None) -> list[str]:
-    """``<recorder> -o DIR [--custom-data vm.scenario=PATH] [--topics T...]``; ``command`` overrides
-    the spec's recorder argv prefix (the scenario is passed to vm-record only).
+    """``<recorder> -o DIR [--custom-data vm.scenario=PATH --executor E] [--topics T...]``; ``command``
+    overrides the spec's recorder argv prefix (scenario and executor are passed to vm-record only).
 
     Without record topics, vm-record records its table for arms arm1 arm2: other arm namespaces
     of the scenario are passed to it as ``--arms``.
@@ -270,7 +277,7 @@ def record_command(spec: LaunchSpec, out_dir: str | pathlib.Path,
         prefix = _resolve_cmd(prefix, RECORDER_LABEL, spec.scenario_path.parent)
     cmd = [*prefix, '-o', str(out_dir)]
     if default:       # the bag names its scenario: vm-plot finds robots and bases from it
-        cmd += ['--custom-data', f'vm.scenario={spec.scenario_path}']
+        cmd += ['--custom-data', f'vm.scenario={spec.scenario_path}', '--executor', spec.record.executor]
     if spec.record.topics:
         cmd += ['--topics', *spec.record.topics]
     elif default and spec.arms and spec.arms != tuple(DEFAULT_ARMS):

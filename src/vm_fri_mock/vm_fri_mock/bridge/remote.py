@@ -81,7 +81,7 @@ from vm_fri_mock.bridge.command_guard import CommandGuard, _vector, check_veloci
 from vm_fri_mock.bridge.compliance import CompliancePolicy
 from vm_fri_mock.bridge.errors import BridgeConfigError, CommandRejectedError
 from vm_fri_mock.errors import FriCodecError
-from vm_fri_mock.realtime import make_thread_realtime
+from vm_msgs_py.realtime import make_thread_realtime
 from vm_fri_mock.fri import (DEFAULT_PORT, FRI_USER_SIZE, JNT_IMP_FLAGS, JNT_POS_FLAGS, LBR_MNJ, MSR_SIZE,
                              CmdDatagram, FriControl, FriQuality, FriState, MsrDatagram, decode_msr, encode_cmd,
                              next_seq)

@@ -40,7 +40,7 @@ import numpy as np
 from vm_fri_mock.fri import FriQuality, FriState
 from vm_fri_mock.krc.config import KrcConfig
 from vm_fri_mock.krc.coupling import ObjectCoupling
-from vm_fri_mock.realtime import make_thread_realtime
+from vm_msgs_py.realtime import make_thread_realtime
 from vm_fri_mock.krc.endpoint import ArmEndpoint
 from vm_fri_mock.krc.faults import FaultInjector, read_faults
 from vm_fri_mock.krc.stats import ArmStats, CycleTiming

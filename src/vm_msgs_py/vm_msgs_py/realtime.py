@@ -1,9 +1,9 @@
-"""Real-time scheduling for the FRI threads: a 2 ms cycle must not wait behind Python work.
+"""Real-time scheduling for the cyclic threads: a 2 ms cycle must not wait behind Python work.
 
 On a loaded machine the kernel's fair scheduler can keep a runnable thread waiting for several
-milliseconds; SCHED_FIFO lets the KRC mock's cycle and the bridge's answer path preempt the other
-processes (the kernel's RT throttling still leaves 5 % to everything else). Needs root or
-CAP_SYS_NICE; without it the thread runs as before and the caller says so.
+milliseconds; SCHED_FIFO lets the KRC mock's cycle, the bridge's answer path and the controller's
+executor preempt the other processes (the kernel's RT throttling still leaves 5 % to everything
+else). Needs root or CAP_SYS_NICE; without it the thread runs as before and the caller says so.
 """
 
 from __future__ import annotations
