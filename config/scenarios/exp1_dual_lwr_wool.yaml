@@ -71,5 +71,5 @@ launch:
     - name: vm_controller
       package: vm_control
       executable: vm-controller
-      parameters: {scenario_file: $(scenario), realtime_priority: 40}   # SCHED_FIFO below the FRI threads (50, 60)
+      parameters: {scenario_file: $(scenario)}
       required: true
