@@ -288,6 +288,25 @@ def test_bad_set_is_one_line_exit_2(sets, message, tmp_path, capsys):
     assert err.count('\n') == 1 and message in err, err
 
 
+def test_an_existing_record_directory_is_refused_before_anything_starts(tmp_path, capsys):
+    (tmp_path / 'old_run').mkdir()
+    args = [str(write_scenario(tmp_path, talker_listener(tmp_path))), '--record', str(tmp_path / 'old_run')]
+    assert launcher.main(args) == 2
+    captured = capsys.readouterr()
+    assert captured.err.count('\n') == 1 and 'old_run: exists already; choose another directory' in captured.err
+    assert 'started' not in captured.err + captured.out
+
+
+def test_a_recorder_that_fails_gives_no_summary_of_someone_elses_bag(tmp_path):
+    (tmp_path / 'a_file').write_text('not a directory')
+    scenario = write_scenario(tmp_path, {'nodes': [{'name': 'idle', 'cmd': STUBBORN}]})
+    done = run_launch([scenario, '--record', tmp_path / 'a_file' / 'bag', '--duration', '20'])
+    log = lines_of(done.stdout, '[vm-launch] ')
+    assert done.returncode == 1 and any(line.startswith('ERROR: recorder (pid ') for line in log), done.stdout
+    assert f"no summary: the recorder did not finish {tmp_path / 'a_file' / 'bag'}" in log, log
+    assert not any(line.startswith('summary of ') for line in log)
+
+
 def test_scenario_without_launch_section_is_refused(tmp_path, capsys):
     raw = yaml.safe_load((CONFIG / 'scenarios' / 'exp1_dual_lwr_wool.yaml').read_text())
     del raw['launch']

@@ -365,6 +365,8 @@ def main(argv: Optional[list[str]] = None) -> int:
             nodes = [(node.label, node_command(node, params_dir), node.required) for node in spec.nodes]
             record_cmd = None
             if args.record:
+                if os.path.lexists(args.record) and not args.dry_run:    # before anything starts
+                    raise VmError(f'--record {args.record}: exists already; choose another directory')
                 command = shlex.split(args.record_command) if args.record_command else None
                 record_cmd = record_command(spec, args.record, command)
         except VmError as exc:
@@ -377,10 +379,14 @@ def main(argv: Optional[list[str]] = None) -> int:
             params_dir = None
             return 0
         ensure_localhost_discovery()
-        code = Supervisor(args.sigterm_timeout, args.sigkill_timeout,
-                          progress_period_s=args.progress).run(nodes, record_cmd, args.duration)
+        supervisor = Supervisor(args.sigterm_timeout, args.sigkill_timeout, progress_period_s=args.progress)
+        code = supervisor.run(nodes, record_cmd, args.duration)
+        recorder = next((c for c in supervisor.children if c.label == RECORDER_LABEL), None)
         if args.record and not args.record_command:
-            _summarize(pathlib.Path(args.record), spec.scenario_path)
+            if recorder is not None and recorder.returncode == 0:
+                _summarize(pathlib.Path(args.record), spec.scenario_path)
+            else:
+                supervisor.log(f'no summary: the recorder did not finish {args.record}')
         return code
     finally:
         if params_dir is not None:
