@@ -220,3 +220,17 @@ def test_vm_plot_makes_the_figures_and_metrics(launched, tmp_path):
         assert np.isfinite(metrics[key]) and metrics[key] >= 0.0, key
     assert metrics['topic_counts'][topic_name('joint_states', 'arm1')] > 0
     assert metrics['rejected_inputs'] == 0
+
+
+def test_the_launch_ends_with_a_summary_of_errors_rates_and_cpu(launched):
+    _, out = launched
+    log = [line[len('[vm-launch] '):] for line in out.splitlines() if line.startswith('[vm-launch] ')]
+    summary = log[log.index(next(line for line in log if line.startswith('summary of '))):]
+    for start in ('  task error: RMS ', '  closure error: max ', '  FRI arm1: ', '  FRI arm2: ', '  safety stops: ',
+                  '  rates in the bag: ', 'bag: ', 'plots: '):
+        assert any(line.startswith(start) for line in summary), (start, summary)
+    rates = next(line for line in summary if line.startswith('  rates in the bag: '))
+    for topic in ('/arm1/joint_states', '/arm2/joint_states', '/arm1/velocity_controller/commands'):
+        assert f'{topic} ' in rates, rates
+    cpu = [line for line in log if line.startswith('CPU of the whole launch: ')]
+    assert cpu and float(cpu[0].split(': ')[1].split(' %')[0]) > 0.0, log

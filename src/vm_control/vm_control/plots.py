@@ -236,6 +236,10 @@ def summary(m: dict) -> list[str]:
                      f"{f['command_drops']} drops out of command mode")
     if 'safety_stops' in m:
         lines.append(f"safety stops: {m['safety_stops']}, rejected inputs: {m['rejected_inputs']}")
+    rates = {topic: hz for topic, hz in m.get('topic_rates_hz', {}).items()
+             if topic.endswith(('/joint_states', '/velocity_controller/commands'))}
+    if rates:
+        lines.append('rates in the bag: ' + ', '.join(f'{topic} {hz:.0f} Hz' for topic, hz in sorted(rates.items())))
     return lines
 
 
