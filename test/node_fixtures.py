@@ -159,6 +159,16 @@ class LaunchRun:
     command: list[str]
 
 
+def fifo_allowed() -> bool:
+    """Whether this user may use SCHED_FIFO (tried on a short-lived thread, not on the test process)."""
+    from vm_msgs_py.realtime import make_thread_realtime
+    result = []
+    thread = threading.Thread(target=lambda: result.append(make_thread_realtime(1) is None))
+    thread.start()
+    thread.join()
+    return result[0]
+
+
 def vm_launch_command() -> list[str]:
     """vm-launch of this venv (the console script beside the interpreter), else python -m."""
     script = pathlib.Path(sys.executable).parent / 'vm-launch'

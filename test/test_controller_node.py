@@ -19,6 +19,7 @@ from std_msgs.msg import Float64MultiArray
 
 from conftest import CONFIG
 from fake_arms import FakeArm, FakeBase
+from node_fixtures import fifo_allowed
 from vm_control.controller_node import ControllerNode
 from vm_control.errors import ConfigError
 from vm_control.scenario import load_scenario
@@ -225,16 +226,6 @@ def test_a_string_for_a_float_parameter_is_refused():
             ControllerNode(context=context, parameter_overrides=overrides)
     finally:
         rclpy.try_shutdown(context=context)
-
-
-def fifo_allowed() -> bool:
-    """Whether this user may use SCHED_FIFO (tried on a short-lived thread)."""
-    from vm_msgs_py.realtime import make_thread_realtime
-    result = []
-    thread = threading.Thread(target=lambda: result.append(make_thread_realtime(1) is None))
-    thread.start()
-    thread.join()
-    return result[0]
 
 
 def test_realtime_priority_puts_the_control_ticks_under_sched_fifo():

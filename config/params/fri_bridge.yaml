@@ -41,4 +41,5 @@
     velocity_cutoff_hz: 0.0         # [Hz] low-pass of the finite-difference joint velocity; 0 = raw difference
     status_rate_hz: 10.0            # [Hz] fri_status rate (also published at once on a state/quality change)
     stale_after_s: 0.1              # [s] fri_status says fresh: false when the last measurement is older
-    realtime_priority: 0            # [0..99] SCHED_FIFO priority of the FRI thread (needs root/CAP_SYS_NICE); 0 = normal
+    realtime_priority: 0            # [0..99] SCHED_FIFO priority of the FRI thread (needs root/CAP_SYS_NICE); 0 = normal;
+                                    # vm-fri-bridge puts its other threads 5 below (none holding the GIL waits behind ordinary processes)

@@ -39,6 +39,7 @@ from rclpy.node import Node
 from vm_msgs_py.conversions import msg_to_float64_array
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.params import declare
+from vm_msgs_py.realtime import realtime_rest_of_process
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.topics import msg_class, qos_profile, topic_spec
 
@@ -247,8 +248,17 @@ def _text(value: object) -> str:
     return str(value.name if hasattr(value, 'name') else value)
 
 
+def _bridge_process() -> FriBridgeNode:
+    """The node of a vm-fri-bridge process: its other threads real-time too, just below the FRI thread."""
+    node = FriBridgeNode()
+    refused = realtime_rest_of_process(node.remote.config.realtime_priority)
+    if refused:
+        node.get_logger().warning(f'the executor and DDS threads keep normal scheduling: {refused}')
+    return node
+
+
 def main(args=None) -> int:
-    return run_node(FriBridgeNode, 'fri_bridge', (BridgeError,), args, switch_interval_s=GIL_SWITCH_INTERVAL_S)
+    return run_node(_bridge_process, 'fri_bridge', (BridgeError,), args, switch_interval_s=GIL_SWITCH_INTERVAL_S)
 
 
 if __name__ == '__main__':

@@ -38,6 +38,7 @@ from vm_fri_mock.krc.config import ARM_DEFAULTS, TOP_DEFAULTS, QualityConfig, de
 from vm_fri_mock.krc.coupling import COUPLING_DEFAULTS
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.params import declare
+from vm_msgs_py.realtime import realtime_rest_of_process
 from vm_msgs_py.topics import qos_profile
 
 _LEVEL = {FriQuality.PERFECT: DiagnosticStatus.OK, FriQuality.OK: DiagnosticStatus.OK,
@@ -154,10 +155,19 @@ class KrcMockNode(Node):
         super().destroy_node()
 
 
+def _mock_process() -> KrcMockNode:
+    """The node of a vm-fri-mock process: its other threads real-time too, just below the KRC cycle."""
+    node = KrcMockNode()
+    refused = realtime_rest_of_process(node.config.realtime_priority)
+    if refused:
+        node.get_logger().warning(f'the executor and DDS threads keep normal scheduling: {refused}')
+    return node
+
+
 def main(args: list[str] | None = None) -> int:
     # the FRI thread gets the GIL back within 0.5 ms, not 5 ms; ValueError covers KrcConfigError,
     # vm_control's ConfigError (robot model); OSError a port that cannot be bound
-    return run_node(KrcMockNode, 'fri_mock', (ValueError, OSError), args, switch_interval_s=0.0005)
+    return run_node(_mock_process, 'fri_mock', (ValueError, OSError), args, switch_interval_s=0.0005)
 
 
 if __name__ == '__main__':

@@ -6,7 +6,7 @@ are KrcConfigError naming the dotted key path. Schema, units in brackets, defaul
     cycle_s: 0.002             # [s] measurement period, 0.001 .. 0.02 (KRL friOpen(ms))
     open_delay_s: 0.05         # [s] OFF -> MON (the KRL program's friOpen) this long after start
     seed: 0                    # seeds every random fault (integer >= 0)
-    realtime_priority: 0       # SCHED_FIFO priority of the mock's thread (1..99; 0 = normal scheduling)
+    realtime_priority: 0       # SCHED_FIFO priority of the mock's thread (1..99; 0 = normal scheduling); vm-fri-mock puts its other threads 5 below
     arms:                      # name -> arm, one or more, in order (arm index = position)
       arm1:
         robot: lwr4            # vm_control.robots.load_arm key or URDF path
