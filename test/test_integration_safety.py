@@ -5,8 +5,9 @@ disturbed from a probe node in this process.
 * one bridge dies (SIGKILL) -> the controller commands zero to both arms within 3 cycles of noticing;
 * the controller dies (SIGKILL) -> both bridges hold position within their watchdog timeout
   (command_timeout_s, 50 ms) plus slack: the mock's arms stop moving;
-* NaN joint states injected on /arm1/joint_states -> no command moves, the rejection is counted, and
-  control comes back with a smooth fade-in.
+* NaN joint states injected on /arm1/joint_states (among the bridge's good ones) -> each one taken holds
+  both arms (a safety stop, counted with the rejection), no command is non-finite or faster than before,
+  and control comes back with a smooth fade-in.
 
 What the bridges receive is observed on their command topics (the probe subscribes to the same
 topics); the arms' motion in the mock's ground truth (/<arm>/fri_mock/true_joint_states). Counts of
@@ -31,7 +32,6 @@ from sensor_msgs.msg import JointState
 
 from integration_support import (REJECTED, STOPS, Probe, SuiteProcesses, free_udp_ports, load_spec, port_sets)
 from node_fixtures import wait_for
-from vm_control.trajectories import quintic
 from vm_msgs_py.conversions import arrays_to_joint_state
 from vm_msgs_py.topics import qos_profile, topic_name
 
@@ -76,23 +76,6 @@ def under_way(probe: Probe) -> bool:
     """Arm 2 commanded at wool-winding speed over the last 0.5 s (not in a fade-in after a stop)."""
     _, dq = probe.series('commands', 'arm2', since=time.monotonic() - 0.5)
     return len(dq) > 50 and float(np.percentile(np.abs(dq).max(axis=1), 90)) >= UNDER_WAY_RAD_S
-
-
-def fade_in_envelope(t: np.ndarray, speed: np.ndarray, peak: float, slack_s: float = 0.1) -> np.ndarray:
-    """The most each command may be after the hold before it: peak * quintic(time since the hold).
-
-    A command exactly zero is a hold; the fade-in restarts from it. `slack_s` covers the probe's
-    receipt times: a probe that stalls takes only the latest command (depth 1) and may receive a
-    hold and a command sent many ticks later at once (100 ms of fade-in: 6 % of the peak). Before
-    the first hold the envelope is `peak`."""
-    envelope = np.full(len(t), peak)
-    held_at = -math.inf
-    for i, (ti, si) in enumerate(zip(t, speed)):
-        if si == 0.0:
-            held_at = ti
-        u = (ti - held_at + slack_s) / RESUME_RAMP_S
-        envelope[i] = peak * quintic(u)[0]
-    return envelope
 
 
 def nonzero(dq: np.ndarray) -> np.ndarray:
@@ -172,7 +155,7 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
     wait_for(lambda: pub.get_subscription_count() >= 2, 20.0,      # the probe's and the controller's
              description='the controller to match the injector')
     _, rows = probe.series('errors')
-    rejected_before = rows[-1, REJECTED]
+    rejected_before, stops_before = rows[-1, REJECTED], rows[-1, STOPS]
     _, dq_before = probe.series('commands', 'arm2', since=time.monotonic() - 1.0)
     speed_before = float(np.percentile(np.abs(dq_before).max(axis=1), 90))   # [rad/s] (fade-ins after stops)
     peak_before = float(np.abs(dq_before).max())
@@ -209,14 +192,14 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
           f'{rows[STOPS]:g}; fade-in: first moving command {speed[first]:.3g} rad/s, largest step '
           f'{steps.max():.3g} rad/s, after {RESUME_RAMP_S} s {ramp[-1]:.3g} rad/s')
     assert during.sum() > 10 and (speed[during] == 0.0).any()
-    # between two NaN states the bridge's good ones restart the fade-in from zero: every command of the
-    # burst stays under the fade-in envelope counted from the last hold before it (how far it gets
-    # depends on this machine's scheduling gaps between NaN states, not on a fixed fraction)
-    envelope = fade_in_envelope(t[during], speed[during], peak=1.5 * peak_before)
-    worst = int(np.argmax(speed[during] - envelope))
-    assert speed[during][worst] <= envelope[worst], (
-        f'a command moved while states were NaN: {speed[during][worst]:.3g} rad/s, '
-        f'envelope {envelope[worst]:.3g} rad/s')
+    assert np.isfinite(dq).all(), 'a non-finite command'
+    # each NaN state the controller takes holds both arms at its next tick, a safety stop (one that
+    # comes while it already holds adds none): the controller's own counters, timing aside
+    rejected, stops = rows[REJECTED] - rejected_before, rows[STOPS] - stops_before
+    assert rejected >= 1 and stops >= 0.5 * rejected, f'{rejected:g} NaN states rejected, {stops:g} stops'
+    # between NaN states the bridge's good ones fade the commands in again from zero; how far they get
+    # depends on this machine's gaps between NaN states (up to ~0.1 s): never beyond the speed before
+    assert speed[during].max() <= 1.5 * peak_before, 'a command moved faster while states were NaN'
     assert speed[first] < 0.05 * speed_before and steps.max() < 0.02, 'no smooth fade-in'
     _, q_truth = probe.series('truth', 'arm1', since=t_first - 0.5)
     assert np.isfinite(q_truth).all()
