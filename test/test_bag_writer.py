@@ -93,18 +93,20 @@ def cdr(msg_type: str, msg) -> bytes:
     return trim_cdr(msg_type, serialize_message(msg))
 
 
-def write_sample_bag(path: Path, n: int = 20, period_ns: int = 20_000_000, **writer_kw):
-    """Bag with ``n`` messages per topic of TOPICS; returns the expected BagMessage tuples."""
+def write_sample_bag(path: Path, n: int = 20, period_ns: int = 20_000_000, topics=TOPICS,
+                     publish_before_ns: int = 500, **writer_kw):
+    """Bag with ``n`` messages per topic of ``topics`` (publish time ``publish_before_ns`` before the
+    log time); returns the expected BagMessage tuples."""
     expected = []
     with BagWriter(path, **writer_kw) as bag:
-        for topic, msg_type, kind in TOPICS:
+        for topic, msg_type, kind in topics:
             bag.add_topic(topic, msg_type, [qos_to_rosbag2_dict(qos_profile(kind))])
         for i in range(n):
-            for k, (topic, msg_type, _) in enumerate(TOPICS):
+            for k, (topic, msg_type, _) in enumerate(topics):
                 log_ns = T0_NS + i * period_ns + k * 1000
                 data = cdr(msg_type, sample_message(msg_type, i))
-                bag.write(topic, data, log_ns, log_ns - 500)
-                expected.append((topic, msg_type, data, log_ns, log_ns - 500))
+                bag.write(topic, data, log_ns, log_ns - publish_before_ns)
+                expected.append((topic, msg_type, data, log_ns, log_ns - publish_before_ns))
     return expected
 
 

@@ -23,8 +23,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
-from test_bag_writer import (T0_NS, TOPICS, cdr, sample_message, write_rosbags_bag)
-from vm_control.bag import BagReader, BagWriter
+from test_bag_writer import (T0_NS, TOPICS, sample_message, write_rosbags_bag, write_sample_bag)
+from vm_control.bag import BagReader
 from vm_control.player import playback_qos
 from vm_msgs_py.topics import msg_class, qos_profile, qos_to_rosbag2_dict
 
@@ -38,17 +38,7 @@ TYPE_OF = {topic: msg_type for topic, msg_type, _ in BAG_TOPICS}
 
 
 def write_bag(path: Path, **writer_kw) -> list[tuple]:
-    expected = []
-    with BagWriter(path, **writer_kw) as bag:
-        for topic, msg_type, kind in BAG_TOPICS:
-            bag.add_topic(topic, msg_type, [qos_to_rosbag2_dict(qos_profile(kind))])
-        for i in range(N):
-            for k, (topic, msg_type, _) in enumerate(BAG_TOPICS):
-                log_ns = T0_NS + i * PERIOD_NS + k * 1000
-                data = cdr(msg_type, sample_message(msg_type, i))
-                bag.write(topic, data, log_ns, log_ns)
-                expected.append((topic, msg_type, data, log_ns, log_ns))
-    return expected
+    return write_sample_bag(path, N, PERIOD_NS, BAG_TOPICS, publish_before_ns=0, **writer_kw)
 
 
 @pytest.fixture(scope='module')
