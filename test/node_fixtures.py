@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+import signal
 import subprocess
 import sys
 import threading
@@ -167,6 +168,34 @@ def fifo_allowed() -> bool:
     thread.start()
     thread.join()
     return result[0]
+
+
+def thread_policies(pid: int) -> dict[int, tuple[int, int]]:
+    """thread id -> (policy, priority) of every thread of a process."""
+    out = {}
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        try:
+            out[int(tid)] = (os.sched_getscheduler(int(tid)), os.sched_getparam(int(tid)).sched_priority)
+        except (ProcessLookupError, OSError):
+            continue
+    return out
+
+
+def run_and_watch(cmd: list[str], ready) -> tuple[dict[int, tuple[int, int]], str, int]:
+    """Start cmd, wait until ready(policies) (at most 60 s), stop it with SIGINT: (policies, output, exit code)."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    policies: dict = {}
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            policies = thread_policies(proc.pid)
+            if ready(policies):
+                break
+            time.sleep(0.2)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=30)[0]
+    return policies, out, proc.returncode
 
 
 def vm_launch_command() -> list[str]:

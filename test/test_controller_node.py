@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import os
 import pathlib
-import signal
-import subprocess
 import sys
 import threading
 import time
@@ -19,7 +17,7 @@ from std_msgs.msg import Float64MultiArray
 
 from conftest import CONFIG
 from fake_arms import FakeArm, FakeBase
-from node_fixtures import fifo_allowed
+from node_fixtures import fifo_allowed, run_and_watch
 from vm_control.controller_node import ControllerNode
 from vm_control.errors import ConfigError
 from vm_control.scenario import load_scenario
@@ -232,20 +230,14 @@ def test_realtime_priority_puts_the_control_ticks_under_sched_fifo():
     """The vm-controller process's executor thread (its main thread) runs SCHED_FIFO at the priority,
     or, where the user may not, keeps normal scheduling and says so."""
     exe = pathlib.Path(sys.executable).parent / 'vm-controller'
-    proc = subprocess.Popen([str(exe), '--ros-args', '-p', f'scenario_file:={EXP1}', '-p', 'realtime_priority:=30'],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    cmd = [str(exe), '--ros-args', '-p', f'scenario_file:={EXP1}', '-p', 'realtime_priority:=30']
     allowed = fifo_allowed()
-    try:
-        if allowed:
-            deadline = time.monotonic() + 60.0
-            while os.sched_getscheduler(proc.pid) != os.SCHED_FIFO:
-                assert proc.poll() is None and time.monotonic() < deadline, 'not SCHED_FIFO'
-                time.sleep(0.1)
-            assert os.sched_getparam(proc.pid).sched_priority == 30
-        else:
-            time.sleep(5.0)
-    finally:
-        proc.send_signal(signal.SIGINT)
-        out = proc.communicate(timeout=30)[0]
-    assert proc.returncode == 0, out
+    def main_thread_fifo_30(policies) -> bool:      # the main thread's id is the process id, the smallest
+        return bool(policies) and policies[min(policies)] == (os.SCHED_FIFO, 30)
+
+    # without the privilege: until the node's DDS threads exist (it is built), then its warning is out
+    policies, out, code = run_and_watch(cmd, main_thread_fifo_30 if allowed else (lambda p: len(p) > 3))
+    if allowed:
+        assert main_thread_fifo_30(policies), (policies, out)
+    assert code == 0, out
     assert ('control ticks keep normal scheduling: SCHED_FIFO 30 refused' in out) != allowed, out
