@@ -31,7 +31,7 @@ def test_ideal_hold_keeps_the_tool_distance_on_the_reference(exp2_run):
     distance = tool_distance(run, sc)
     # before anything moves the tools are q0_init's z apart
     assert distance.values[0, 0] == pytest.approx(sc.q0_init[2], abs=1e-6)
-    hold = hold_metrics(run, sc)
+    hold = hold_metrics(run, distance)
     # the phases: approach 1 s, grasp 2 s, hold 6 s (the plateau's ends are where the quintics flatten)
     assert hold['start_s'] == pytest.approx(3.0, abs=0.1) and hold['end_s'] == pytest.approx(9.0, abs=0.1)
     assert hold['reference_m'] == pytest.approx(0.275, abs=1e-9)
@@ -53,7 +53,7 @@ def test_a_tool_pushed_off_during_the_hold_is_measured(exp2_run):
         direction_base = T_wb[:3, :3].T @ (away / np.linalg.norm(away))
         J = sc.arm2.model.jacobian(q2.values[k])
         q2.values[k] = q2.values[k] + np.linalg.pinv(J[:3]) @ (PUSH_M * direction_base)
-    hold = hold_metrics(run, sc)
+    hold = hold_metrics(run, tool_distance(run, sc))
     assert hold['deviation_from_reference_max_m'] == pytest.approx(PUSH_M, rel=0.05)
     assert hold['tool_distance_max_m'] == pytest.approx(0.275 + PUSH_M, abs=1e-4)
 
@@ -62,7 +62,8 @@ def test_runs_without_a_hold_have_no_hold_metric(tmp_path):
     sim = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
     assert vm_sim([str(sim), '--duration', '1', '--out', str(tmp_path), '--quiet']) == 0
     run = RunData.from_sim_dir(tmp_path)
-    assert hold_metrics(run, load_scenario(sim)) is None       # the base moves, and no z plateau
+    assert tool_distance(run, load_scenario(sim)) is None      # the base moves
+    assert hold_metrics(run, None) is None                      # so no hold metric
 
 
 def test_vm_plot_writes_the_hold_into_metrics_and_the_figure(exp2_run, tmp_path):

@@ -30,8 +30,9 @@ def tool_distance(run: RunData, scenario) -> Series | None:
     return Series(t, np.linalg.norm(tools[1] - tools[0], axis=1)[:, None], ['tool_distance'])
 
 
-def hold_metrics(run: RunData, scenario) -> dict | None:
-    """Tool distance over the hold: mean, range, largest deviation from its mean and from the reference."""
+def hold_metrics(run: RunData, distance: Series | None) -> dict | None:
+    """Tool distance (``tool_distance``'s series) over the hold: mean, range, largest deviation from its
+    mean and from the reference."""
     ref = run.mechanism_reference
     if ref is None or 'z' not in ref.names:
         return None
@@ -40,7 +41,6 @@ def hold_metrics(run: RunData, scenario) -> dict | None:
     if on_plateau.size < 2 or z_ref.max() - z_ref.min() < 1e-3:      # no grasp in this run
         return None
     start, end = ref.t[on_plateau[0]], ref.t[on_plateau[-1]]
-    distance = tool_distance(run, scenario)
     if distance is None:
         return None
     d = distance.values[(distance.t >= start) & (distance.t <= end), 0]

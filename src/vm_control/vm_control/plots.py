@@ -73,7 +73,7 @@ def figure_base_motion(run: RunData, path: pathlib.Path) -> pathlib.Path | None:
     return _save(fig, path)
 
 
-def figure_hold(run: RunData, path: pathlib.Path, scenario=None) -> pathlib.Path | None:
+def figure_hold(run: RunData, path: pathlib.Path, distance: Series | None = None) -> pathlib.Path | None:
     """Fig. 9: the grasp/hold/release along z, the perturbations of arm 2, the external force."""
     if run.mechanism_reference is None:
         return None
@@ -83,7 +83,6 @@ def figure_hold(run: RunData, path: pathlib.Path, scenario=None) -> pathlib.Path
     axes[0].plot(ref.t, ref.values[:, iz] * 1e3, 'k-', lw=1.2, label='reference')
     if act is not None:
         axes[0].plot(act.t, act.values[:, iz] * 1e3, 'r--', lw=1.2, label='response')
-    distance = tool_distance(run, scenario)
     if distance is not None:
         axes[0].plot(distance.t, distance.values[:, 0] * 1e3, 'b:', lw=1.2, label='tool distance (joint states, FK)')
     axes[0].set_ylabel('z (tool distance) [mm]')
@@ -167,9 +166,9 @@ def _arm_base_pose(run: RunData, scenario, arm, t: float) -> np.ndarray:
     return arm.T_world_base
 
 
-def metrics(run: RunData, scenario=None) -> dict:
-    """Task and closure errors after a 1 s settle, the tool distance over a hold (with the scenario's
-    robots), the FRI link, rates of the recorded topics."""
+def metrics(run: RunData, distance: Series | None = None) -> dict:
+    """Task and closure errors after a 1 s settle, the tool distance (``tool_distance``) over a hold,
+    the FRI link, rates of the recorded topics."""
     out: dict = {'run': run.name}
     if run.mechanism_reference is not None and run.mechanism_actual is not None:
         act = run.mechanism_actual
@@ -190,7 +189,7 @@ def metrics(run: RunData, scenario=None) -> dict:
     if run.errors is not None and run.errors.values.shape[1] >= 8:
         out['safety_stops'] = int(run.errors.values[:, 6].max())
         out['rejected_inputs'] = int(run.errors.values[:, 7].max())
-    hold = hold_metrics(run, scenario)
+    hold = hold_metrics(run, distance)
     if hold is not None:
         out['hold'] = hold
     for arm, status in sorted(run.fri_status.items()):
@@ -253,10 +252,11 @@ def _save(fig, path: pathlib.Path) -> pathlib.Path:
 def write_all(run: RunData, scenario, out: pathlib.Path) -> list[pathlib.Path]:
     """Every figure the run has data for, and metrics.json, into ``out``; the paths written."""
     out.mkdir(parents=True, exist_ok=True)
+    distance = tool_distance(run, scenario)          # forward kinematics over the run: once, for both
     written = [p for p in (figure_base_motion(run, out / 'base_motion.png'), figure_task(run, out / 'task.png'),
-                           figure_hold(run, out / 'hold.png', scenario),
+                           figure_hold(run, out / 'hold.png', distance),
                            figure_snapshots(run, scenario, out / 'snapshots.png')) if p is not None]
-    (out / 'metrics.json').write_text(json.dumps(metrics(run, scenario), indent=2) + '\n')
+    (out / 'metrics.json').write_text(json.dumps(metrics(run, distance), indent=2) + '\n')
     return written + [out / 'metrics.json']
 
 
