@@ -59,18 +59,23 @@ launch:
                q_init: [0.0054, 0.2713, -0.0062, 1.8487, -0.0011, -0.5492, 0.0026]}
         quality: {bad_miss_rate: 0.5}     # tolerate scheduling stalls of this shared 2-core machine
         realtime_priority: 60             # SCHED_FIFO for the KRC cycle (ignored, with a warning, without root)
+    # Both arms at the KRC's highest joint stiffness (5000 Nm/rad): the paper's simulation is kinematic
+    # (ideal tracking) and the PA10 a position-servoed arm, so the stiffest impedance is the closer model.
+    # Measured against the mock's arm model at 1000 Nm/rad instead: twice the closure error in steady
+    # motion (0.26 against 0.12 mm), and 0.30 s instead of 0.18 s to get back within 2 mm after a 0.1 s
+    # hold while the base drove on; the in-process test's task RMS 0.42-0.61 against 0.20-0.36 mm.
     - name: fri_bridge
       namespace: arm1
       package: vm_fri_mock
       executable: vm-fri-bridge
       params_file: ../params/fri_bridge.yaml
-      parameters: {port: 49938, external_decimation: 5, realtime_priority: 50}
+      parameters: {port: 49938, external_decimation: 5, realtime_priority: 50, jnt_stiffness: [5000.0]}
     - name: fri_bridge
       namespace: arm2
       package: vm_fri_mock
       executable: vm-fri-bridge
       params_file: ../params/fri_bridge.yaml
-      parameters: {port: 49939, external_decimation: 5, realtime_priority: 50, limits: {robot: pa10}, joint_names: [s1, s2, s3, e1, e2, w1, w2]}
+      parameters: {port: 49939, external_decimation: 5, realtime_priority: 50, jnt_stiffness: [5000.0], limits: {robot: pa10}, joint_names: [s1, s2, s3, e1, e2, w1, w2]}
     - name: base_mock
       package: vm_fri_mock
       executable: vm-base-mock
