@@ -11,6 +11,7 @@ from rclpy.serialization import serialize_message
 from conftest import CONFIG
 from vm_control import plots
 from vm_control.bag import BagWriter
+from vm_control.run_data import Series
 from vm_control.run_data_bag import run_from_bag
 from vm_msgs_py.conversions import arrays_to_joint_state, float64_array_to_msg, matrix_to_pose_stamped
 from vm_msgs_py.schemas import trim_cdr
@@ -77,3 +78,13 @@ def test_vm_plot_on_a_bag_writes_figures_and_recomputed_metrics(bag, tmp_path):
     assert m['task_rms_m'] == pytest.approx(TASK_OFFSET, rel=1e-6)
     assert m['closure_max_m'] == pytest.approx(0.0005, rel=1e-6)
     assert m['topic_counts'][topic_name('velocity_commands', 'arm2')] == 500
+    assert m['stream_gaps']['arm1/joint_states'] == {'count': 0, 'longest_s': pytest.approx(0.01), 'over_s': pytest.approx(0.03)}
+
+
+def test_gaps_count_the_silences_longer_than_three_periods():
+    t = np.arange(0.0, 1.0, 0.002)
+    t = np.concatenate([t[:100], t[103:300], t[315:]])       # silent 8 ms, then 32 ms
+    count, longest_s, over_s = Series(t, np.zeros((len(t), 1))).gaps()
+    assert (count, longest_s, over_s) == (2, pytest.approx(0.032), pytest.approx(0.006))
+    assert 'arm1/commands 2 (longest 32 ms)' in plots.summary(
+        {'stream_gaps': {'arm1/commands': {'count': count, 'longest_s': longest_s, 'over_s': over_s}}})[0]

@@ -203,6 +203,11 @@ def metrics(run: RunData, distance: Series | None = None) -> dict:
             'krc_answer_rate': _number(status.get('krc_answer_rate')),
             'krc_miss_counter': _number(status.get('krc_miss_counter')),
             'command_drops': int(_number(status.get('command_drops')) or 0)}
+    for kind, streams in (('joint_states', run.joints), ('commands', run.commands)):
+        for arm, series in sorted(streams.items()):
+            count, longest_s, over_s = series.gaps()
+            out.setdefault('stream_gaps', {})[f'{arm}/{kind}'] = {
+                'count': count, 'longest_s': longest_s, 'over_s': over_s}
     out['topic_counts'] = dict(run.topic_counts)
     out['topic_rates_hz'] = {k: round(v, 2) for k, v in run.topic_rates_hz.items()}
     return out
@@ -239,6 +244,11 @@ def summary(m: dict) -> list[str]:
              if topic.endswith(('/joint_states', '/velocity_controller/commands'))}
     if rates:
         lines.append('rates in the bag: ' + ', '.join(f'{topic} {hz:.0f} Hz' for topic, hz in sorted(rates.items())))
+    gaps = m.get('stream_gaps', {})
+    if gaps:
+        over_ms = max(g['over_s'] for g in gaps.values()) * 1e3
+        lines.append(f'gaps in the bag (receive times more than 3 periods, {over_ms:.0f} ms, apart): ' + ', '.join(
+            f"{name} {g['count']} (longest {g['longest_s'] * 1e3:.0f} ms)" for name, g in sorted(gaps.items())))
     return lines
 
 

@@ -29,6 +29,16 @@ class Series:
             return 0.0
         return float((len(self) - 1) / (self.t[-1] - self.t[0]))
 
+    def gaps(self, periods: float = 3.0) -> tuple[int, float, float]:
+        """Silences in the stream: (intervals longer than ``periods`` median intervals, the longest
+        interval [s], that threshold [s]). A stall of the machine shows here before it shows in the
+        errors: an FRI stream that is silent for 3 periods is what stops the controller."""
+        if len(self) < 3:
+            return 0, 0.0, 0.0
+        dt = np.diff(self.t)
+        over_s = periods * float(np.median(dt))
+        return int(np.count_nonzero(dt > over_s)), float(dt.max()), over_s
+
     def at(self, t: np.ndarray) -> np.ndarray:
         """Values linearly interpolated at times t, column by column."""
         return np.column_stack([np.interp(t, self.t, self.values[:, i]) for i in range(self.values.shape[1])])
