@@ -78,7 +78,8 @@ def test_vm_plot_on_a_bag_writes_figures_and_recomputed_metrics(bag, tmp_path):
     assert m['task_rms_m'] == pytest.approx(TASK_OFFSET, rel=1e-6)
     assert m['closure_max_m'] == pytest.approx(0.0005, rel=1e-6)
     assert m['topic_counts'][topic_name('velocity_commands', 'arm2')] == 500
-    assert m['stream_gaps']['arm1/joint_states'] == {'count': 0, 'longest_s': pytest.approx(0.01), 'over_s': pytest.approx(0.03)}
+    assert m['stream_gaps']['arm1/joint_states'] == {'count': 0, 'longest_s': pytest.approx(0.01),
+                                                     'over_s': pytest.approx(0.03)}
 
 
 def test_gaps_count_the_silences_longer_than_three_periods():
