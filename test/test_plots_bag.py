@@ -86,6 +86,7 @@ def test_gaps_count_the_silences_longer_than_three_periods():
     t = np.arange(0.0, 1.0, 0.002)
     t = np.concatenate([t[:100], t[103:300], t[315:]])       # silent 8 ms, then 32 ms
     count, longest_s, over_s = Series(t, np.zeros((len(t), 1))).gaps()
-    assert (count, longest_s, over_s) == (2, pytest.approx(0.032), pytest.approx(0.006))
+    mean_interval_s = (t[-1] - t[0]) / (len(t) - 1)
+    assert (count, longest_s, over_s) == (2, pytest.approx(0.032), pytest.approx(3 * mean_interval_s))
     assert 'arm1/commands 2 (longest 32 ms)' in plots.summary(
         {'stream_gaps': {'arm1/commands': {'count': count, 'longest_s': longest_s, 'over_s': over_s}}})[0]

@@ -30,13 +30,14 @@ class Series:
         return float((len(self) - 1) / (self.t[-1] - self.t[0]))
 
     def gaps(self, periods: float = 3.0) -> tuple[int, float, float]:
-        """Silences in the stream: (intervals longer than ``periods`` median intervals, the longest
+        """Silences in the stream: (intervals longer than ``periods`` mean intervals, the longest
         interval [s], that threshold [s]). A stall of the machine shows here before it shows in the
-        errors: an FRI stream that is silent for 3 periods is what stops the controller."""
+        errors: an FRI stream that is silent for 3 periods is what stops the controller. The mean, not
+        the median: receive times come in bursts after a stall, and a burst's intervals are ~0."""
         if len(self) < 3:
             return 0, 0.0, 0.0
         dt = np.diff(self.t)
-        over_s = periods * float(np.median(dt))
+        over_s = periods * float(self.t[-1] - self.t[0]) / (len(self) - 1)
         return int(np.count_nonzero(dt > over_s)), float(dt.max()), over_s
 
     def at(self, t: np.ndarray) -> np.ndarray:
