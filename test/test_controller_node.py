@@ -226,18 +226,22 @@ def test_a_string_for_a_float_parameter_is_refused():
         rclpy.try_shutdown(context=context)
 
 
-def test_realtime_priority_puts_the_control_ticks_under_sched_fifo():
-    """The vm-controller process's executor thread (its main thread) runs SCHED_FIFO at the priority,
-    or, where the user may not, keeps normal scheduling and says so."""
+def test_realtime_priority_puts_the_control_ticks_and_the_dds_threads_under_sched_fifo():
+    """The vm-controller process's executor thread (its main thread) runs SCHED_FIFO at the priority and
+    every other thread (DDS delivers the joint states there) 5 below; or, where the user may not, all keep
+    normal scheduling and it says so."""
     exe = pathlib.Path(sys.executable).parent / 'vm-controller'
     cmd = [str(exe), '--ros-args', '-p', f'scenario_file:={EXP1}', '-p', 'realtime_priority:=30']
     allowed = fifo_allowed()
-    def main_thread_fifo_30(policies) -> bool:      # the main thread's id is the process id, the smallest
-        return bool(policies) and policies[min(policies)] == (os.SCHED_FIFO, 30)
+
+    def all_fifo(policies) -> bool:      # the main thread's id is the process id, the smallest
+        return len(policies) > 3 and policies[min(policies)] == (os.SCHED_FIFO, 30) and \
+            all(policy == os.SCHED_FIFO for policy, _ in policies.values())
 
     # without the privilege: until the node's DDS threads exist (it is built), then its warning is out
-    policies, out, code = run_and_watch(cmd, main_thread_fifo_30 if allowed else (lambda p: len(p) > 3))
+    policies, out, code = run_and_watch(cmd, all_fifo if allowed else (lambda p: len(p) > 3))
     if allowed:
-        assert main_thread_fifo_30(policies), (policies, out)
+        assert all_fifo(policies), (policies, out)
+        assert sorted({prio for _, prio in policies.values()}) == [25, 30], policies
     assert code == 0, out
     assert ('control ticks keep normal scheduling: SCHED_FIFO 30 refused' in out) != allowed, out

@@ -27,7 +27,7 @@ from vm_control.supervisor import SafetySupervisor
 from vm_msgs_py.conversions import (arrays_to_joint_state, float64_array_to_msg, joint_state_to_arrays,
                                     matrix_to_pose_stamped, odometry_to_matrix_twist)
 from vm_msgs_py.node_runner import run_node
-from vm_msgs_py.realtime import make_thread_realtime
+from vm_msgs_py.realtime import make_thread_realtime, realtime_rest_of_process
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.topics import qos_profile, topic_name, topic_spec
 
@@ -200,8 +200,18 @@ def _pose_stamped():
     return PoseStamped
 
 
+def _controller_process() -> ControllerNode:
+    """The node of a vm-controller process: with ``realtime_priority``, its DDS threads real-time too,
+    just below the executor thread (a state waiting in a preempted DDS thread is a stale state)."""
+    node = ControllerNode()
+    refused = realtime_rest_of_process(node.setup.realtime_priority)
+    if refused:
+        node.get_logger().warning(f'the DDS threads keep normal scheduling: {refused}')
+    return node
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node(ControllerNode, 'vm_controller', (VmError, VmMsgsError), args)
+    return run_node(_controller_process, 'vm_controller', (VmError, VmMsgsError), args)
 
 
 if __name__ == '__main__':
