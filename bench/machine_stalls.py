@@ -9,17 +9,27 @@ for the controller's safety stops, how many gaps of at least ``stale_cycles`` pe
 published on this schedule would show per minute -- each would be a safety stop at the default
 ``stale_cycles = 3``. The nominal period is the baseline the lateness is a ratio against.
 
+Last, an rclpy timer at the same period on the suite's EventsExecutor (the controller's tick source),
+alone in this process: the rate it reaches and the share of periods that got no tick (rcl skips a
+period it could not call in time, it does not call twice). That bounds the command rate the
+controller can publish on this machine.
+
 Usage: .venv/bin/python bench/machine_stalls.py [--seconds S] [--period-ms P] [--stale-cycles N]
+Loopback only: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_DOMAIN_ID (random unless set).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import random
 import threading
 import time
 
 import numpy as np
+
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(120, 200)))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'LOCALHOST'
 
 
 def lateness(seconds: float, period_s: float, fifo_priority: int | None) -> tuple[np.ndarray, str]:
@@ -68,6 +78,38 @@ def report(label: str, late: np.ndarray, note: str, seconds: float, period_s: fl
           f'{gaps} = {gaps * per_min:.1f} per minute')
 
 
+def rclpy_timer_ticks(seconds: float, period_s: float) -> np.ndarray:
+    """Monotonic times [s] of the callbacks of an rclpy timer spun on the EventsExecutor."""
+    import rclpy
+    from rclpy.experimental.events_executor import EventsExecutor
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('machine_stalls_timer', context=context)
+        ticks: list[float] = []
+        node.create_timer(period_s, lambda: ticks.append(time.monotonic()))
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    return np.array(ticks)
+
+
+def report_timer(ticks: np.ndarray, seconds: float, period_s: float, stale_cycles: int) -> None:
+    interval = np.diff(ticks)
+    missed = int(np.clip(np.round(interval / period_s) - 1, 0, None).sum())
+    print(f'rclpy timer on the EventsExecutor: {ticks.size} ticks in {seconds:g} s = '
+          f'{ticks.size / seconds:.0f} Hz of {1.0 / period_s:.0f} Hz ({100.0 * ticks.size * period_s / seconds:.1f} %)')
+    print(f'  intervals [ms]: median {np.median(interval) * 1e3:.3f}, max {interval.max() * 1e3:.1f}; '
+          f'periods without a tick: {missed}; gaps >= {stale_cycles} periods: '
+          f'{int(np.sum(interval >= stale_cycles * period_s))}')
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=20.0, help='per measurement (default 20)')
@@ -79,6 +121,7 @@ def main() -> None:
     for label, priority in (('normal thread', None), ('real-time thread', 60)):
         late, note = lateness(args.seconds, period_s, priority)
         report(label, late, note, args.seconds, period_s, args.stale_cycles)
+    report_timer(rclpy_timer_ticks(args.seconds, period_s), args.seconds, period_s, args.stale_cycles)
 
 
 if __name__ == '__main__':
