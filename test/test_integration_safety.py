@@ -82,11 +82,16 @@ def nonzero(dq: np.ndarray) -> np.ndarray:
     return np.abs(dq).max(axis=1) > 0.0
 
 
-def motion_after(probe: Probe, arm: str, since: float, window_s: float = 0.5) -> float:
-    """[rad] how far the mock's arm moved over ``window_s`` from ``since`` (ground truth)."""
+def motion_after(probe: Probe, arm: str, since: float, window_s: float = 0.5, samples: int = 10) -> float:
+    """[rad] how far the mock's arm moved from ``since`` over ``window_s``, or over the first ``samples``
+    ground-truth samples if the window holds fewer (a stall of this machine can silence the stream
+    for a few hundred ms: then the window reaches further, it never judges on too few samples)."""
+    def enough() -> bool:
+        t, _ = probe.series('truth', arm, since=since)
+        return len(t) >= samples and t[-1] >= since + window_s
+    wait_for(enough, 10.0, description=f'{arm}: {samples} ground-truth samples over {window_s} s after {since}')
     t, q = probe.series('truth', arm, since=since)
-    q = q[t <= since + window_s]
-    assert len(q) >= 10, f'{arm}: too few ground-truth samples after {since}'
+    q = q[t <= max(since + window_s, t[samples - 1])]
     return float(np.abs(q - q[0]).max())
 
 

@@ -18,6 +18,7 @@ from typing import Callable
 import numpy as np
 import pytest
 
+from node_fixtures import wait_for
 from vm_fri_mock.errors import FriCodecError
 from vm_fri_mock.fri import (CMD_SIZE, JNT_IMP_FLAGS, JNT_POS_FLAGS, CmdDatagram, FriControl, FriQuality, FriState,
                              MsrDatagram, decode_msr, encode_cmd, next_seq)
@@ -436,6 +437,8 @@ def test_cycle_timing_is_recorded(remotes, mock):
     arms = {'arm2': {'base': {'xyz': [1.2, 0.0, 0.0], 'rpy': [0.0, 0.0, np.pi]}}, 'arm1': {}}
     server = mock(r1, r2, arms={'arm1': {}, 'arm2': arms['arm2']}, cycle_s=0.002, coupling={'mode': 'spring'})
     r1.measurements(300)
+    # the mock records a cycle's timing after its datagrams are out: the 300th may still be on its way
+    wait_for(lambda: server.timing.n >= 300, timeout_s=2.0, description='300 cycles recorded')
     summary = server.timing.summary()
     print('\nKRC mock, 2 coupled arms at 2 ms:', {k: round(v, 3) for k, v in summary.items()})
     assert summary['cycles'] >= 300 and summary['period_p50_ms'] > 0.0 and summary['work_p50_us'] > 0.0
