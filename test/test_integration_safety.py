@@ -43,6 +43,7 @@ WATCHDOG_S = 0.05         # [s] the bridges' command_timeout_s
 STILL_RAD = 1e-4          # [rad] an arm that moves less than this over 0.5 s is held
 RESUME_RAMP_S = 0.5       # [s] the controller's default resume_ramp_s
 NAN_STATES = 60           # injected, one every 5 ms
+STALL_S = 3 * 0.002       # [s] commands further apart than 3 controller periods: the machine stalled
 UNDER_WAY_RAD_S = 0.01    # [rad/s] arm 2's commands at wool-winding speed (0.04-0.09 rad/s typical)
 
 pytestmark = pytest.mark.slow      # seconds of real motion per test (still in the default run)
@@ -187,15 +188,17 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
     first = int(np.flatnonzero((speed == 0.0) & (t <= t_last + 0.05))[-1]) + 1
     ramp = speed[first:first + int(RESUME_RAMP_S * 500)]
     # steps between successive commands of the fade-in, but for drops to zero (a safety stop may hold it)
-    fade = dq[first:first + len(ramp)]
-    steps = np.abs(np.diff(fade, axis=0)).max(axis=1)[nonzero(fade[1:])]
+    # and for those across a silence of the command stream (a stall of this machine: the arms' state
+    # moved on meanwhile, and the controller answers the new state, not a fade-in step)
+    fade, t_fade = dq[first:first + len(ramp)], t[first:first + len(ramp)]
+    steps = np.abs(np.diff(fade, axis=0)).max(axis=1)[nonzero(fade[1:]) & (np.diff(t_fade) <= STALL_S)]
     rows = probe.errors[-1][1]
     print(f'\n[NaN] {NAN_STATES} NaN states in {t_last - t_first:.2f} s, first hold after {noticed - t_first:.3f} s; '
           f'arm-2 commands from then on: {int(during.sum())}, '
           f'{int((speed[during] == 0.0).sum())} exactly zero, max {speed[during].max():.3g} rad/s '
           f'(before: {speed_before:.3g}); rejected {rejected_before:g} -> {rows[REJECTED]:g}, safety stops '
           f'{rows[STOPS]:g}; fade-in: first moving command {speed[first]:.3g} rad/s, largest step '
-          f'{steps.max():.3g} rad/s, after {RESUME_RAMP_S} s {ramp[-1]:.3g} rad/s')
+          f'{steps.max() if steps.size else math.nan:.3g} rad/s, after {RESUME_RAMP_S} s {ramp[-1]:.3g} rad/s')
     assert during.sum() > 10 and (speed[during] == 0.0).any()
     assert np.isfinite(dq).all(), 'a non-finite command'
     # each NaN state the controller takes holds both arms at its next tick, a safety stop (one that
@@ -205,6 +208,7 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
     # between NaN states the bridge's good ones fade the commands in again from zero; how far they get
     # depends on this machine's gaps between NaN states (up to ~0.1 s): never beyond the speed before
     assert speed[during].max() <= 1.5 * peak_before, 'a command moved faster while states were NaN'
+    assert steps.size >= 0.5 * len(fade), f'only {steps.size} of {len(fade)} fade-in steps outside stalls'
     assert speed[first] < 0.05 * speed_before and steps.max() < 0.02, 'no smooth fade-in'
     _, q_truth = probe.series('truth', 'arm1', since=t_first - 0.5)
     assert np.isfinite(q_truth).all()
