@@ -54,7 +54,7 @@ def suite(tmp_path, ros_context, spin_nodes):
     """Mock, bridges, controller as processes on free FRI ports; a probe spun in this process."""
     p1, p2 = free_udp_ports(2)
     procs = SuiteProcesses(load_spec(SCENARIO, port_sets(p1, p2) + SAFETY_SETS), tmp_path)
-    probe = Probe(ros_context, joints=('arm1',), truth=('arm1', 'arm2'))
+    probe = Probe(ros_context, joints=('arm1', 'arm2'), truth=('arm1', 'arm2'))
     spin_nodes(probe, executor='events')
     try:
         procs.start('fri_mock', 'arm1/fri_bridge', 'arm2/fri_bridge', 'vm_controller')
@@ -77,6 +77,17 @@ def under_way(probe: Probe) -> bool:
     """Arm 2 commanded at wool-winding speed over the last 0.5 s (not in a fade-in after a stop)."""
     _, dq = probe.series('commands', 'arm2', since=time.monotonic() - 0.5)
     return len(dq) > 50 and float(np.percentile(np.abs(dq).max(axis=1), 90)) >= UNDER_WAY_RAD_S
+
+
+def after_state_gaps(probe: Probe, t: np.ndarray) -> np.ndarray:
+    """True for the times ``t`` within STALL_S after either arm's joint states were silent for STALL_S."""
+    near = np.zeros(t.shape, dtype=bool)
+    for arm in ('arm1', 'arm2'):
+        t_js, _ = probe.series('joints', arm, since=t[0] - 1.0)
+        gap = np.flatnonzero(np.diff(t_js) > STALL_S)
+        for resumed in t_js[gap + 1]:
+            near |= (t >= resumed) & (t <= resumed + STALL_S)
+    return near
 
 
 def nonzero(dq: np.ndarray) -> np.ndarray:
@@ -184,14 +195,18 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
     noticed = t[np.flatnonzero(speed == 0.0)[0]]             # the first hold (a NaN arrived, or a stale stop)
     assert noticed <= t_first + 0.5, 'no hold within 0.5 s of the first NaN state'
     during = (t >= noticed) & (t <= t_last)
-    # the fade-in after the burst starts at its last hold (the last NaN taken, delivered within 50 ms)
-    first = int(np.flatnonzero((speed == 0.0) & (t <= t_last + 0.05))[-1]) + 1
+    # the fade-in that brought control back: from the last hold before the commands first reached 30 % of
+    # their speed after the burst (the last NaN taken, or a stall's safety stop that came after it)
+    back = int(np.flatnonzero((t > t_last) & (speed >= 0.3 * speed_before))[0])
+    first = int(np.flatnonzero(speed[:back] == 0.0)[-1]) + 1
     ramp = speed[first:first + int(RESUME_RAMP_S * 500)]
     # steps between successive commands of the fade-in, but for drops to zero (a safety stop may hold it)
-    # and for those across a silence of the command stream (a stall of this machine: the arms' state
-    # moved on meanwhile, and the controller answers the new state, not a fade-in step)
+    # and for those across or just after a silence of the command or joint-state streams (a stall of this
+    # machine: the arms' state moved on meanwhile, and the controller answers the new state -- measured,
+    # steps of up to 0.026 rad/s there -- which is not a step of the fade-in)
     fade, t_fade = dq[first:first + len(ramp)], t[first:first + len(ramp)]
-    steps = np.abs(np.diff(fade, axis=0)).max(axis=1)[nonzero(fade[1:]) & (np.diff(t_fade) <= STALL_S)]
+    clear = nonzero(fade[1:]) & (np.diff(t_fade) <= STALL_S) & ~after_state_gaps(probe, t_fade[1:])
+    steps = np.abs(np.diff(fade, axis=0)).max(axis=1)[clear]
     rows = probe.errors[-1][1]
     print(f'\n[NaN] {NAN_STATES} NaN states in {t_last - t_first:.2f} s, first hold after {noticed - t_first:.3f} s; '
           f'arm-2 commands from then on: {int(during.sum())}, '
