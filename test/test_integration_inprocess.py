@@ -16,7 +16,8 @@ A stall of the shared machine (the command stream silent for longer than 5 contr
 controller clamps its time step: the bridges go on with the last command, then hold it after 50 ms, while
 trajectory time stands still) is not the controller's error: the samples of such a stall and of the 0.5 s
 after it (10 time constants of the 20 /s gains) are left out, and so are those around a safety stop and,
-in experiment 1, the person's push and the compliance ramp that follows it.
+in experiment 1, the person's push and the compliance ramp that follows it. The targets are judged on at
+least 30 rows outside stalls: the sim and exp1 runs go on (up to a minute more) until they have them.
 Figures are printed raw and filtered (run with -s to see them); nothing is timed.
 """
 
@@ -31,7 +32,7 @@ import yaml
 
 from integration_support import (CLOSURE_M, CLOSURE_RAD, REJECTED, STOPS, TASK, Probe, build_node,
                                  free_udp_ports, load_spec, outside, port_sets, rms, stall_windows)
-from node_fixtures import wait_for
+from node_fixtures import WaitTimeout, wait_for
 from vm_control.scenario import load_scenario
 
 INPROCESS_SETS = ['fri_mock.cycle_s:=0.005', 'vm_controller.rate_hz:=200.0',
@@ -91,6 +92,26 @@ class Suite:
         return windows
 
 
+    def judged(self, exclude=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(receive times, error rows, keep) after the settle; keep: outside stalls and ``exclude(t)``."""
+        t, e = self.probe.series('errors', since=self.t_cmd + SETTLE_S)
+        if len(t) == 0:
+            return t, e, np.zeros(0, dtype=bool)
+        keep = outside(t, self.excluded_windows(t, e))
+        return t, e, keep if exclude is None else keep & ~exclude(t)
+
+    def run_until_judgeable(self, exclude=None, enough=None, timeout_s: float = 60.0) -> None:
+        """Go on running until MIN_VALID_SAMPLES rows lie outside stalls (and ``enough(t, keep)``): a
+        machine that stalls often leaves out most rows of a fixed run, so the run is as long as it takes."""
+        def judgeable() -> bool:
+            t, _, keep = self.judged(exclude)
+            return keep.sum() >= MIN_VALID_SAMPLES and (enough is None or enough(t, keep))
+        try:
+            wait_for(judgeable, timeout_s, interval_s=0.5)
+        except WaitTimeout:
+            pass                    # check_targets says how many rows there were
+
+
 def figures(name: str, suite: Suite, t: np.ndarray, e: np.ndarray, keep: np.ndarray) -> dict:
     t_js, _ = suite.probe.series('joints', 'arm1', since=suite.t_cmd)
     t_cmd, _ = suite.probe.series('commands', 'arm1', since=suite.t_cmd)
@@ -134,8 +155,8 @@ def check_targets(out: dict) -> None:
 def test_sim_mobile_base_tracks_within_targets(ros_context, spin_nodes, tmp_path, fast_gil_handoff):
     suite = Suite('sim_lwr_pa10_mobile', ros_context, spin_nodes, tmp_path)
     wait_for(lambda: suite.probe.errors[-1][0] > suite.t_cmd + 10.0, 40.0, description='10 s of motion')
-    t, e = suite.probe.series('errors', since=suite.t_cmd + SETTLE_S)
-    keep = outside(t, suite.excluded_windows(t, e))
+    suite.run_until_judgeable()
+    t, e, keep = suite.judged()
     out = figures('sim_lwr_pa10_mobile', suite, t, e, keep)
     _, dq2 = suite.probe.series('commands', 'arm2', since=suite.t_cmd)
     assert np.abs(dq2).max() > 1e-3                  # arm 2 really was commanded
@@ -149,10 +170,14 @@ def test_exp1_tracks_within_targets_outside_the_push_and_turns_compliant(ros_con
     push_start, push_end = push['start_s'], push['start_s'] + push['duration_s'] + PUSH_RECOVERY_S
     end = push_end + 3.0                                   # [mock s] 3 s of motion after the recovery
     wait_for(lambda: suite.mock.server.snapshot().t_s > end, 60.0, description=f'mock time {end} s')
-    t, e = suite.probe.series('errors', since=suite.t_cmd + SETTLE_S)
+
+    def in_push_window(t: np.ndarray) -> np.ndarray:
+        t_mock = suite.mock_time_of(t)
+        return (t_mock >= push_start) & (t_mock <= push_end)
+    suite.run_until_judgeable(in_push_window, lambda t, keep: (keep & (suite.mock_time_of(t) > push_end)).sum() >= 5)
+    t, e, keep = suite.judged(in_push_window)
     t_mock = suite.mock_time_of(t)
-    in_push = (t_mock >= push_start) & (t_mock <= push_end)
-    keep = outside(t, suite.excluded_windows(t, e)) & ~in_push
+    in_push = in_push_window(t)
     out = figures('exp1_dual_lwr_wool', suite, t, e, keep)
     compliance_drops = suite.nodes['arm1/fri_bridge'].remote.status().compliance_drops
     print(f'  push {push_start:g}-{push_start + push["duration_s"]:g} s mock time: task max '
@@ -177,9 +202,9 @@ def test_exp2_holds_the_tool_distance_within_a_millimetre(ros_context, spin_node
         closed = ref[0, 2] + grasp.delta[2]           # the trajectory starts where the arms are
         return ref[:, 2].min() < closed + 1e-7 and ref[-1, 2] > closed + 1e-4
     wait_for(release_started, 60.0)
-    t, e = probe.series('errors', since=suite.t_cmd + SETTLE_S)
+    suite.run_until_judgeable()                        # the release goes on while rows are collected
+    t, e, keep = suite.judged()
     windows = suite.excluded_windows(t, e)
-    keep = outside(t, windows)
     out = figures('exp2_dual_lwr_hold', suite, t, e, keep)
 
     t_ref, ref = probe.series('reference', since=suite.t_cmd)
@@ -187,7 +212,7 @@ def test_exp2_holds_the_tool_distance_within_a_millimetre(ros_context, spin_node
     holding = t_ref[np.abs(ref[:, 2] - grasp_z) < 1e-7]
     t1, q1 = probe.series('joints', 'arm1', since=holding[0])
     t2, q2 = probe.series('joints', 'arm2', since=holding[0])
-    in_hold = t1 <= holding[-1]
+    in_hold = t1 <= holding[-1]            # the hold: from the first to the last reference sample at the grasp
     t1, q1 = t1[in_hold], q1[in_hold]
     q2_at = np.column_stack([np.interp(t1, t2, q2[:, j]) for j in range(q2.shape[1])])
     p1 = np.array([(sc.arm1.T_world_base @ sc.arm1.model.fk(q))[:3, 3] for q in q1])
@@ -202,8 +227,11 @@ def test_exp2_holds_the_tool_distance_within_a_millimetre(ros_context, spin_node
           f'{perturbation["start_s"]:g}-{perturbation["start_s"] + perturbation["duration_s"]:g} s), '
           f'{len(t1)} joint-state pairs ({int(kept.sum())} kept): '
           f'tool distance {hold_value * 1e3:.3f} mm (reference {grasp_z * 1e3:.3f} mm), deviation max '
-          f'{deviation[kept].max() * 1e3:.3f} mm (raw {deviation.max() * 1e3:.3f} mm)')
-    assert holding[-1] - holding[0] > 3.0 and kept.sum() > 100, 'hold phase too short to judge'
-    assert deviation[kept].max() <= TOOL_DISTANCE_BAND_M
+          f'{(deviation[kept].max() if kept.any() else np.nan) * 1e3:.3f} mm (raw {deviation.max() * 1e3:.3f} mm)')
+    assert holding[-1] - holding[0] > 3.0 and len(t1) > 100, 'hold phase too short to judge'
+    # outside stalls; where this machine's stalls leave 100 pairs or fewer of the hold, on all of them
+    # (stricter: a stall's excursions count too)
+    judged = kept if kept.sum() > 100 else np.ones_like(kept)
+    assert deviation[judged].max() <= TOOL_DISTANCE_BAND_M
     assert abs(hold_value - grasp_z) <= 2e-3          # the objects are held where the task puts the tools
     check_targets(out)
