@@ -37,7 +37,7 @@ class Series:
         if len(self) < 3:
             return 0, 0.0, 0.0
         dt = np.diff(self.t)
-        over_s = periods * float(self.t[-1] - self.t[0]) / (len(self) - 1)
+        over_s = periods / self.rate_hz()
         return int(np.count_nonzero(dt > over_s)), float(dt.max()), over_s
 
     def at(self, t: np.ndarray) -> np.ndarray:
