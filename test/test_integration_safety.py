@@ -30,7 +30,8 @@ import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from integration_support import (REJECTED, STOPS, Probe, SuiteProcesses, free_udp_ports, load_spec, port_sets)
+from integration_support import (REJECTED, STOPS, Probe, SuiteProcesses, free_udp_ports, load_spec, outside, port_sets,
+                                 stall_windows)
 from node_fixtures import wait_for
 from vm_msgs_py.conversions import arrays_to_joint_state
 from vm_msgs_py.topics import qos_profile, topic_name
@@ -81,13 +82,11 @@ def under_way(probe: Probe) -> bool:
 
 def after_state_gaps(probe: Probe, t: np.ndarray) -> np.ndarray:
     """True for the times ``t`` within STALL_S after either arm's joint states were silent for STALL_S."""
-    near = np.zeros(t.shape, dtype=bool)
+    windows = []
     for arm in ('arm1', 'arm2'):
         t_js, _ = probe.series('joints', arm, since=t[0] - 1.0)
-        gap = np.flatnonzero(np.diff(t_js) > STALL_S)
-        for resumed in t_js[gap + 1]:
-            near |= (t >= resumed) & (t <= resumed + STALL_S)
-    return near
+        windows += [(end - STALL_S, end) for _, end in stall_windows(t_js, STALL_S, STALL_S)]   # from the resumption
+    return ~outside(t, windows)
 
 
 def nonzero(dq: np.ndarray) -> np.ndarray:
