@@ -345,6 +345,9 @@ def test_link_faults_loss_duplicates_corruption(remotes, mock):
     server = mock(r1, r2, r3, cycle_s=0.002, faults=faults, seed=3)
     for r in (r1, r2, r3):
         r.wait(lambda m, r=r: r.count >= 500, '500 measurements')
+    for r in (r1, r2, r3):
+        r.answering = False                    # no new answers: the running mock takes in those on their way
+    time.sleep(0.2)
     server.stop()
     time.sleep(0.2)                            # let the remotes drain
     st1, st2, st3 = (server.stats[a] for a in ('arm1', 'arm2', 'arm3'))
@@ -356,7 +359,8 @@ def test_link_faults_loss_duplicates_corruption(remotes, mock):
     seen = Counter(s for s, _, _ in r2.seqs)
     dups = sum(n - 1 for n in seen.values())
     assert dups == st2.tx_duplicated and 0.14 < dups / len(seen) < 0.26
-    assert st2.rx_duplicate == dups            # the remote answered each copy; the mock ignored the second
+    answered = Counter(s for s, _, answer in r2.seqs if answer != -1)
+    assert st2.rx_duplicate == sum(n - 1 for n in answered.values())   # each copy answered; the mock ignored the second
     assert sum(r3.invalid.values()) == st3.tx_corrupted and 0.14 < st3.tx_corrupted / st3.cycles < 0.26
     assert set(r3.invalid) <= {'FriLengthError', 'FriDatagramIdError', 'FriPacketSizeError', 'FriNonFiniteError'}
     assert len(r3.invalid) >= 3
