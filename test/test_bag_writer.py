@@ -295,7 +295,7 @@ def test_unwritable_path_is_a_clear_error(tmp_path):
 _CHILD_PRELUDE = f'''
 import os, sys, time
 sys.path[:0] = {[str(Path(__file__).resolve().parents[1] / 'src' / p)
-                 for p in ('vm_control', 'vm_msgs_py')]!r}
+                 for p in ('vm_control', 'vm_description', 'vm_msgs_py')]!r}
 '''
 
 

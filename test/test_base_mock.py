@@ -10,7 +10,7 @@ import pytest
 import yaml
 from conftest import CONFIG
 from node_fixtures import wait_for
-from vm_control.trajectories import BaseCircle
+from vm_description.base_motion import BaseCircle
 from vm_fri_mock.base_mock import BaseConfigError, BaseLimits, BaseMock, OdomNoise, world_to_base
 
 START = (1.5, 0.0, math.pi)

@@ -7,11 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import CONFIG
+from vm_description.ramps import quintic
 
 from vm_control.controller import Gains, VmController
 from vm_control.errors import ConfigError
 from vm_control.scenario import Scenario, load_scenario
-from vm_control.trajectories import Phase, PhasedMotion, quintic
+from vm_control.trajectories import Phase, PhasedMotion
 
 SIM = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vm_control.robots import load_arm
+from vm_description.robots import load_arm
 from vm_fri_mock.fri import FriQuality, FriState
 from vm_fri_mock.krc import (Answer, CouplingConfig, FaultInjector, KrcConfig, KrcConfigError, KrcServer,
                              ObjectCoupling, QualityConfig, QualityMonitor)

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
+from vm_description.frames import pose
 
 from vm_control.errors import ConfigError, ConfigurationError
-from vm_control.frames import pose
 from vm_control.mechanism import MechanismJoint, VirtualMechanism
 
 X, Y, Z = np.eye(3)

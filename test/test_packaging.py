@@ -1,7 +1,9 @@
-"""The three packages build with colcon (from PyPI) and land where ``ros2 run`` looks."""
+"""The four packages build with colcon (from PyPI) and land where ``ros2 run`` looks; their imports
+follow the dependency direction (the FRI driver side imports nothing of the controller)."""
 
 from __future__ import annotations
 
+import ast
 import os
 import pathlib
 import subprocess
@@ -12,7 +14,10 @@ import pytest
 
 from conftest import REPO
 
-PACKAGES = ('vm_msgs_py', 'vm_control', 'vm_fri_mock')
+PACKAGES = ('vm_description', 'vm_msgs_py', 'vm_control', 'vm_fri_mock')
+# the suite's packages each one uses (imports, and lists in package.xml); every other pair is forbidden
+USES = {'vm_description': set(), 'vm_msgs_py': set(),
+        'vm_control': {'vm_description', 'vm_msgs_py'}, 'vm_fri_mock': {'vm_description', 'vm_msgs_py'}}
 COLCON = pathlib.Path(sys.executable).parent / 'colcon'
 
 
@@ -24,7 +29,7 @@ def colcon_install(tmp_path_factory) -> pathlib.Path:
          '--build-base', str(ws / 'build'), '--install-base', str(ws / 'install')],
         cwd=ws, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert '3 packages finished' in result.stdout, result.stdout
+    assert '4 packages finished' in result.stdout, result.stdout
     return ws / 'install'
 
 
@@ -63,14 +68,73 @@ def test_console_scripts_are_where_ros2_run_looks(colcon_install):
 def test_installed_vm_sim_runs_on_installed_config(colcon_install, tmp_path):
     """`ros2 run vm_control vm-sim` equivalent, with the scenario and URDFs from share/."""
     share_config = colcon_install / 'vm_control' / 'share' / 'vm_control' / 'config'
+    share_robots = colcon_install / 'vm_description' / 'share' / 'vm_description' / 'config' / 'robots'
     scenario = share_config / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
-    assert (share_config / 'robots' / 'lwr4.urdf').is_file()
+    assert (share_robots / 'lwr4.urdf').is_file()
+    assert not (share_config / 'robots').exists()       # one installed copy of the URDFs
     exe = colcon_install / 'vm_control' / 'lib' / 'vm_control' / 'vm-sim'
     result = subprocess.run([str(exe), str(scenario), '--duration', '0.2', '--out', str(tmp_path / 'out'), '--quiet'],
                             cwd=tmp_path, env=_installed_env(colcon_install), capture_output=True, text=True,
                             timeout=120)
     assert result.returncode == 0, result.stderr
     assert (tmp_path / 'out' / 'metrics.json').is_file()
-    probe = subprocess.run([sys.executable, '-c', 'import vm_control.robots as r; print(r.ROBOTS_DIR)'],
+    probe = subprocess.run([sys.executable, '-c', 'import vm_description.robots as r; print(r.ROBOTS_DIR)'],
                            cwd=tmp_path, env=_installed_env(colcon_install), capture_output=True, text=True)
-    assert pathlib.Path(probe.stdout.strip()) == share_config / 'robots'
+    assert pathlib.Path(probe.stdout.strip()) == share_robots
+
+
+# --- dependency direction ------------------------------------------------------------------------
+
+def _modules(package: str) -> list[str]:
+    """Dotted names of every module of ``package`` (its sources under src/)."""
+    root = REPO / 'src' / package
+    return sorted('.'.join(path.relative_to(root).with_suffix('').parts).removesuffix('.__init__')
+                  for path in (root / package).rglob('*.py'))
+
+
+def _imports(package: str) -> dict[str, list[str]]:
+    """Top-level names the sources of ``package`` import (also inside functions) -> where."""
+    found: dict[str, list[str]] = {}
+    for path in sorted((REPO / 'src' / package / package).rglob('*.py')):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                found.setdefault(name.split('.')[0], []).append(f'{path.relative_to(REPO)}:{node.lineno}')
+    return found
+
+
+@pytest.mark.parametrize('package', PACKAGES)
+def test_imports_and_manifest_follow_the_dependency_direction(package):
+    imports = _imports(package)
+    suite = {name for name in imports if name in PACKAGES and name != package}
+    assert suite == USES[package], {name: imports.get(name, 'not imported') for name in suite ^ USES[package]}
+    root = ET.parse(REPO / 'src' / package / 'package.xml').getroot()
+    listed = {e.text for tag in ('depend', 'exec_depend', 'build_depend') for e in root.iter(tag)}
+    assert listed & set(PACKAGES) == USES[package]
+
+
+def test_vm_description_imports_no_ros():
+    imports = _imports('vm_description')
+    ros = {name for name in imports if name.startswith(('rclpy', 'rcl_', 'rosidl')) or name.endswith('_msgs')}
+    assert not ros, {name: imports[name] for name in ros}
+
+
+@pytest.mark.parametrize('package, blocked', [
+    ('vm_fri_mock', ('vm_control',)),
+    ('vm_description', ('vm_control', 'vm_fri_mock', 'vm_msgs_py', 'rclpy')),
+])
+def test_every_module_imports_with_the_forbidden_packages_blocked(package, blocked):
+    """What the AST scan cannot see (an import built at run time) shows here: None in sys.modules blocks it."""
+    code = (f'import importlib, sys\n'
+            f'sys.modules.update(dict.fromkeys({blocked!r}))\n'
+            f'for name in {_modules(package)!r}:\n'
+            f'    importlib.import_module(name)\n'
+            f'print(len({_modules(package)!r}))\n')
+    result = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert int(result.stdout.split()[-1]) == len(_modules(package)) > 3

@@ -1,4 +1,4 @@
-"""vm_control.robots: URDFs against ROBOTS.md (flange at zero, standard DH, limits), Jacobians
+"""vm_description.robots: URDFs against ROBOTS.md (flange at zero, standard DH, limits), Jacobians
 against finite differences, and every failure mode of loading and of q."""
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import pinocchio as pin
 import pytest
 from conftest import CONFIG
 
-from vm_control.errors import ConfigError, ConfigurationError
-from vm_control.robots import KNOWN_ARMS, ROBOTS_DIR, ArmModel, MobileBaseModel, load_arm, load_mobile_base
+from vm_description.errors import ConfigError, ConfigurationError
+from vm_description.robots import KNOWN_ARMS, ROBOTS_DIR, ArmModel, MobileBaseModel, load_arm, load_mobile_base
 
 ARMS = list(KNOWN_ARMS)
 HALF_PI = math.pi / 2
@@ -186,7 +186,7 @@ def test_robots_dir_is_the_repo_config() -> None:
 
 def test_robots_dir_env_override(tmp_path) -> None:
     env = dict(os.environ, VM_CONFIG_DIR=str(tmp_path), PYTHONPATH=os.pathsep.join(sys.path))
-    out = subprocess.run([sys.executable, '-c', 'import vm_control.robots as r; print(r.ROBOTS_DIR)'],
+    out = subprocess.run([sys.executable, '-c', 'import vm_description.robots as r; print(r.ROBOTS_DIR)'],
                          env=env, capture_output=True, text=True, check=True).stdout.strip()
     assert out == str(tmp_path / 'robots')
 
@@ -200,6 +200,17 @@ def test_load_by_path_names_arm_after_file() -> None:
 def test_unknown_key_lists_known() -> None:
     with pytest.raises(ConfigError, match=r"unknown arm 'kr16'.*lwr4.*pa10"):
         load_arm('kr16')
+
+
+def test_vm_control_catches_the_description_errors_by_its_own_names() -> None:
+    """vm_control's ``except ConfigError`` / ``except VmError`` sites catch what the moved models raise."""
+    from vm_control import errors
+
+    for caught in (errors.ConfigError, errors.VmError, ValueError):
+        with pytest.raises(caught):
+            load_arm('kr16')
+    with pytest.raises(errors.ConfigurationError):
+        load_arm('lwr4').check_q([0.0] * 6)
 
 
 def test_missing_file(tmp_path) -> None:

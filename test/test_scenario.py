@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 import yaml
 from conftest import CONFIG
+from vm_description.base_motion import BaseCircle
 
 from vm_control.errors import ConfigError
 from vm_control.frames import inverse, planar_pose
 from vm_control.scenario import load_scenario
-from vm_control.trajectories import BaseCircle, PhasedMotion, WoolWinding
+from vm_control.trajectories import PhasedMotion, WoolWinding
 
 SCENARIOS = CONFIG / 'scenarios'
 SIM = SCENARIOS / 'sim_lwr_pa10_mobile.yaml'

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vm_control.supervisor import SafetySupervisor
-from vm_control.trajectories import quintic
+from vm_description.ramps import quintic
 
 PERIOD = 0.002
 

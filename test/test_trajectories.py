@@ -1,6 +1,6 @@
-"""vm_control.trajectories: velocities are the derivatives of the positions, start at rest, are
-continuous at the ramp end and phase boundaries; the shapes (circle radius, phase targets); bad
-parameters."""
+"""vm_control.trajectories and vm_description.base_motion: velocities are the derivatives of the
+positions, start at rest, are continuous at the ramp end and phase boundaries; the shapes (circle
+radius, phase targets); bad parameters."""
 
 from __future__ import annotations
 
@@ -8,10 +8,11 @@ import math
 
 import numpy as np
 import pytest
+from vm_description.base_motion import BaseCircle, BaseStill
+from vm_description.ramps import quintic, ramped_phase
 
 from vm_control.errors import ConfigError
-from vm_control.trajectories import (BaseCircle, BaseStill, Phase, PhasedMotion, WoolWinding, quintic,
-                                     ramped_phase)
+from vm_control.trajectories import Phase, PhasedMotion, WoolWinding
 
 X_START = np.array([0.1, -0.2, 0.3])
 BASE_START = np.array([1.5, 0.0, math.pi])

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from conftest import CONFIG
 from test_mechanism import MECHANISMS, fd_pose_jacobian, make_mechanism, random_q0
+from vm_description.frames import pose
+from vm_description.robots import ArmModel, load_arm
 
 from vm_control.errors import ConfigurationError
-from vm_control.frames import pose
-from vm_control.robots import ArmModel, load_arm
 from vm_control.scenario import load_scenario
 from vm_control.virtual_robot import VirtualRobot
 

@@ -11,7 +11,7 @@
     start.x: 0.0                    # [m] start pose in odom
     start.y: 0.0                    # [m]
     start.theta: 0.0                # [rad]
-    # circle (vm_control.trajectories.BaseCircle, the trajectory of the offline simulation)
+    # circle (vm_description.base_motion.BaseCircle, the trajectory of the offline simulation)
     circle.radius: 0.1              # [m]
     circle.period_s: 30.0           # [s] one lap
     circle.center_direction: 1.5707963267949   # [rad, odom] direction from the start point to the centre

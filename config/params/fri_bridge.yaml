@@ -23,7 +23,7 @@
     jnt_damping: [0.7]              # [1] normalised joint damping, 0..1
     # -- command guard --
     command_timeout_s: 0.05         # [s] watchdog: older velocity commands -> zero velocity (hold position)
-    limits.robot: lwr4              # vm_control.robots key or URDF path: source of the position/velocity limits
+    limits.robot: lwr4              # vm_description.robots key or URDF path: source of the position/velocity limits
     limits.position_margin: 0.0349  # [rad] kept off each URDF position limit (2 deg)
     limits.velocity_scale: 0.9      # [1] fraction of the URDF velocity limit
     # limits.q_min / limits.q_max [rad] and limits.dq_max [rad/s] (7 values each) override the above;

@@ -7,6 +7,7 @@
   <maintainer email="vm@example.org">vm developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>vm_description</exec_depend>
   <exec_depend>vm_msgs_py</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>pinocchio</exec_depend>

@@ -12,8 +12,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
-        # config/ is the repository's (a symlink here): robots, scenarios, parameter files
-        ('share/' + package_name + '/config/robots', glob('config/robots/*.urdf')),
+        # config/ is the repository's (a symlink here): scenarios, parameter files (robots: vm_description)
         ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
         ('share/' + package_name + '/config/params', glob('config/params/*.yaml')),
     ],

@@ -7,8 +7,8 @@
   <maintainer email="vm@example.org">vm developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>vm_description</exec_depend>
   <exec_depend>vm_msgs_py</exec_depend>
-  <exec_depend>vm_control</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -16,6 +16,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

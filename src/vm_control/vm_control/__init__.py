@@ -1,5 +1,6 @@
 """Virtual-mechanism dual-arm control.
 
-The kinematics and IK modules (robots, mechanism, virtual_robot, ik, controller, trajectories)
-import numpy and pinocchio only; ROS lives in the node modules.
+The kinematics and IK modules (mechanism, virtual_robot, ik, controller, trajectories) import
+numpy, pinocchio and vm_description (the robot models, the base's circle) only; ROS lives in the
+node modules.
 """

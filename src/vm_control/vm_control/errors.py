@@ -1,22 +1,12 @@
-"""The one exception family of vm_control: library code raises these, nodes catch, log and hold."""
+"""The one exception family of vm_control: library code raises these, nodes catch, log and hold.
+
+The family is vm_description's (vm_description.errors), re-exported here: the robot models and the
+base circle live there, and ``except ConfigError`` / ``except VmError`` in vm_control catch what
+they raise only if these are the same classes.
+"""
 
 from __future__ import annotations
 
+from vm_description.errors import ConfigError, ConfigurationError, VmError
 
-class VmError(Exception):
-    """Base of every error vm_control raises on purpose."""
-
-
-class ConfigError(VmError, ValueError):
-    """A scenario, URDF or parameter is wrong. The message names the file, the key, expected vs got."""
-
-
-class ConfigurationError(VmError, ValueError):
-    """A joint configuration or velocity is unusable: wrong length, NaN/inf.
-
-    Carries the offending ``name`` (what the vector is), ``expected`` length and the ``got`` value.
-    """
-
-    def __init__(self, name: str, message: str) -> None:
-        super().__init__(f'{name}: {message}')
-        self.name = name
+__all__ = ['VmError', 'ConfigError', 'ConfigurationError']

@@ -1,4 +1,7 @@
-"""Small pose helpers: homogeneous matrices from xyz/rpy, planar poses, the quaternion error."""
+"""Small pose helpers: planar poses, rigid inverses, the quaternion error.
+
+The 4x4 from xyz/rpy, which the FRI driver side reads as well, is vm_description.frames.pose.
+"""
 
 from __future__ import annotations
 
@@ -6,14 +9,6 @@ import math
 
 import numpy as np
 import pinocchio as pin
-
-
-def pose(xyz=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """4x4 from a translation [m] and roll-pitch-yaw [rad] (URDF convention: R = Rz(y) Ry(p) Rx(r))."""
-    T = np.eye(4)
-    T[:3, :3] = pin.rpy.rpyToMatrix(*map(float, rpy))
-    T[:3, 3] = np.asarray(xyz, dtype=float)
-    return T
 
 
 def planar_pose(x: float, y: float, theta: float, z: float = 0.0) -> np.ndarray:

@@ -16,16 +16,18 @@ from dataclasses import dataclass
 
 import numpy as np
 import yaml
+from vm_description.base_motion import BaseCircle, BaseStill
+from vm_description.frames import pose
+from vm_description.robots import ArmModel, MobileBaseModel, load_arm, load_mobile_base
 
 from vm_control.config_reader import Section
 from vm_control.controller import Gains, NullSpaceSettings, VmController
 from vm_control.errors import ConfigError
-from vm_control.frames import inverse, orientation_error, pose
+from vm_control.frames import inverse, orientation_error
 from vm_control.ik import PRIORITIES, DampingSettings, ExtendedJacobianIk
 from vm_control.limits import JointLimits
 from vm_control.mechanism import JOINT_TYPES, MechanismJoint, VirtualMechanism
-from vm_control.robots import ArmModel, MobileBaseModel, load_arm, load_mobile_base
-from vm_control.trajectories import BaseCircle, BaseStill, Phase, PhasedMotion, WoolWinding
+from vm_control.trajectories import Phase, PhasedMotion, WoolWinding
 from vm_control.virtual_robot import VirtualRobot
 
 _AXES = {'x': (1.0, 0.0, 0.0), 'y': (0.0, 1.0, 0.0), 'z': (0.0, 0.0, 1.0),

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from vm_control.trajectories import quintic
+from vm_description.ramps import quintic
 
 
 @dataclass

@@ -7,7 +7,9 @@ continuous from t = 0 (no step in the feed-forward when the controller starts).
   back-and-forth translation along z, in the T0 frame (task coordinates x0 = q0 = (x, y, z)).
 * ``PhasedMotion`` -- piecewise quintic moves in task coordinates with named phases
   (experiment 2: grasp, hold, move along z, release).
-* ``BaseCircle``   -- the mobile base driving a circle on the floor (x, y, theta in the world).
+
+The mobile base's circle (``BaseCircle``, ``BaseStill``) and the quintic blends live in
+vm_description (base_motion, ramps): the base mock drives the same circle.
 """
 
 from __future__ import annotations
@@ -18,28 +20,9 @@ from typing import Sequence
 
 import numpy as np
 
+from vm_description.ramps import quintic, ramped_phase
+
 from vm_control.errors import ConfigError
-
-
-def quintic(u: float) -> tuple[float, float]:
-    """s(u) = 10u^3 - 15u^4 + 6u^5 on [0, 1] and ds/du; 0 before, 1 after."""
-    if u <= 0.0:
-        return 0.0, 0.0
-    if u >= 1.0:
-        return 1.0, 0.0
-    return u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u), 30.0 * u * u * (1.0 - u) ** 2
-
-
-def ramped_phase(t: float, ramp_s: float) -> tuple[float, float]:
-    """Phi(t) = integral of a quintic speed ramp (0 -> 1 over ramp_s) and its derivative s(t)."""
-    if t <= 0.0:
-        return 0.0, 0.0
-    if ramp_s <= 0.0:
-        return t, 1.0
-    if t >= ramp_s:
-        return ramp_s / 2.0 + (t - ramp_s), 1.0
-    u = t / ramp_s
-    return ramp_s * u ** 4 * (2.5 - 3.0 * u + u * u), quintic(u)[0]
 
 
 @dataclass(frozen=True)
@@ -139,48 +122,3 @@ class PhasedMotion:
                 v = ds / ph.duration_s * ph.delta
             start += ph.duration_s
         return x, v
-
-
-@dataclass(frozen=True)
-class BaseCircle:
-    """Planar base pose (x, y, theta) [m, m, rad] on a circle of ``radius`` once per ``period_s``.
-
-    The circle passes through the start pose; its centre lies at ``center_direction`` [rad, world]
-    from it. ``heading``: 'fixed' keeps theta (the XR4000 is holonomic), 'tangent' turns with the path.
-    """
-
-    radius: float = 0.1
-    period_s: float = 30.0
-    center_direction: float = np.pi / 2.0
-    heading: str = 'fixed'
-    ramp_s: float = 2.0
-
-    def __post_init__(self) -> None:
-        if self.heading not in ('fixed', 'tangent'):
-            raise ConfigError(f"base circle: heading must be 'fixed' or 'tangent', got {self.heading!r}")
-        if not self.period_s > 0.0 or not 0.0 <= self.radius < np.inf:
-            raise ConfigError(f'base circle: needs period_s > 0 and radius >= 0, got {self.period_s}, {self.radius}')
-        if not (np.isfinite(self.center_direction) and 0.0 <= self.ramp_s < np.inf):
-            raise ConfigError(f'base circle: needs a finite center_direction and ramp_s >= 0, '
-                              f'got {self.center_direction}, {self.ramp_s}')
-
-    def sample(self, t: float, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(x, y, theta) and its world-frame rate (vx, vy, omega) at t [s]."""
-        Phi, s = ramped_phase(t, self.ramp_s)
-        w = 2.0 * np.pi / self.period_s
-        a0 = self.center_direction + np.pi          # angle of the start point seen from the centre
-        cx = start[0] + self.radius * np.cos(self.center_direction)
-        cy = start[1] + self.radius * np.sin(self.center_direction)
-        a, da = a0 + w * Phi, w * s
-        theta, dtheta = (start[2], 0.0) if self.heading == 'fixed' else (start[2] + w * Phi, da)
-        pose = np.array([cx + self.radius * np.cos(a), cy + self.radius * np.sin(a), theta])
-        rate = np.array([-self.radius * np.sin(a) * da, self.radius * np.cos(a) * da, dtheta])
-        return pose, rate
-
-
-@dataclass(frozen=True)
-class BaseStill:
-    """A base that does not move."""
-
-    def sample(self, t: float, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return np.array(start, dtype=float), np.zeros(3)

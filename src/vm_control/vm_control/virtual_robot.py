@@ -14,10 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 import pinocchio as pin
+from vm_description.robots import ArmModel
 
 from vm_control.errors import ConfigError, ConfigurationError
 from vm_control.mechanism import VirtualMechanism
-from vm_control.robots import ArmModel
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

@@ -3,7 +3,7 @@
 Modes of :class:`BaseMock`:
 
 * ``still``   -- stays at ``start``;
-* ``circle``  -- drives :class:`vm_control.trajectories.BaseCircle` exactly (the trajectory the offline
+* ``circle``  -- drives :class:`vm_description.base_motion.BaseCircle` exactly (the trajectory the offline
   simulation uses): pose = ``circle.sample(t, start)``; limits are not applied (check
   :attr:`BaseMock.circle_peak` against them);
 * ``cmd_vel`` -- follows a base-frame velocity command (vx, vy, wz) [m/s, m/s, rad/s], clamped to
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
-from vm_control.trajectories import BaseCircle
+from vm_description.base_motion import BaseCircle
 
 from vm_fri_mock.errors import FriError
 

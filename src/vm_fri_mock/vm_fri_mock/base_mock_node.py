@@ -17,8 +17,8 @@ import sys
 import numpy as np
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
-from vm_control.errors import ConfigError
-from vm_control.trajectories import BaseCircle
+from vm_description.base_motion import BaseCircle
+from vm_description.errors import ConfigError
 from vm_msgs_py.conversions import se3_twist_to_odometry
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.params import declare

@@ -166,7 +166,7 @@ def _mock_process() -> KrcMockNode:
 
 def main(args: list[str] | None = None) -> int:
     # the FRI thread gets the GIL back within 0.5 ms, not 5 ms; ValueError covers KrcConfigError,
-    # vm_control's ConfigError (robot model); OSError a port that cannot be bound
+    # vm_description's ConfigError (robot model); OSError a port that cannot be bound
     return run_node(_mock_process, 'fri_mock', (ValueError, OSError), args, switch_interval_s=0.0005)
 
 

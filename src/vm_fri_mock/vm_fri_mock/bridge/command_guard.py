@@ -160,7 +160,7 @@ def check_velocity(values: object, n: int) -> np.ndarray:
 
 def robot_limits(robot: str = 'lwr4', position_margin_rad: float = DEFAULT_POSITION_MARGIN_RAD,
                  velocity_scale: float = DEFAULT_VELOCITY_SCALE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(q_min, q_max, dq_max) [rad, rad, rad/s] of ``robot`` (vm_control.robots.load_arm key or URDF path).
+    """(q_min, q_max, dq_max) [rad, rad, rad/s] of ``robot`` (vm_description.robots.load_arm key or URDF path).
 
     The position range shrinks by ``position_margin_rad`` at each end, velocities scale by
     ``velocity_scale``. The URDF is the one source of the hardware numbers (LWR 4+: +-170/120 deg,
@@ -169,8 +169,8 @@ def robot_limits(robot: str = 'lwr4', position_margin_rad: float = DEFAULT_POSIT
     Raises:
         BridgeConfigError (bad margin or scale, unknown robot).
     """
-    from vm_control.errors import ConfigError
-    from vm_control.robots import load_arm
+    from vm_description.errors import ConfigError
+    from vm_description.robots import load_arm
 
     try:
         arm = load_arm(robot)

@@ -35,7 +35,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
 
-from vm_control.robots import ArmModel
+from vm_description.robots import ArmModel
 
 __all__ = ['ArmSim', 'FRI_JACOBIAN_ROWS', 'impedance_transition']
 
@@ -78,7 +78,7 @@ class ArmSim:
 
     def __init__(self, model: ArmModel, q_init: np.ndarray, armature: np.ndarray | float = 0.05,
                  inertia: np.ndarray | None = None) -> None:
-        """Raises: vm_control ConfigurationError if q_init is not 7 finite numbers."""
+        """Raises: vm_description ConfigurationError if q_init is not 7 finite numbers."""
         self.model = model
         self.q = model.check_q(q_init, 'q_init')
         self.dq = np.zeros(model.nq)                   # [rad/s] impedance state

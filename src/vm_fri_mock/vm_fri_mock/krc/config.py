@@ -9,7 +9,7 @@ are KrcConfigError naming the dotted key path. Schema, units in brackets, defaul
     realtime_priority: 0       # SCHED_FIFO priority of the mock's thread (1..99; 0 = normal scheduling); vm-fri-mock puts its other threads 5 below
     arms:                      # name -> arm, one or more, in order (arm index = position)
       arm1:
-        robot: lwr4            # vm_control.robots.load_arm key or URDF path
+        robot: lwr4            # vm_description.robots.load_arm key or URDF path
         namespace: arm1        # = the arm's name; the node's topic namespace for this arm
         base: {xyz: [0, 0, 0], rpy: [0, 0, 0]}   # [m, rad] T_world_base (URDF rpy); used by the coupling
         q_init: [0, 0, 0, 0, 0, 0, 0]            # [rad] start configuration, inside the limits
@@ -224,7 +224,7 @@ class KrcConfig:
 
 
 def _read_arm(r: Reader, name: str, index: int) -> ArmConfig:
-    from vm_control.frames import pose
+    from vm_description.frames import pose
     if not isinstance(name, str) or not _TOKEN.match(name):
         raise KrcConfigError(f'arms.{name}', name, 'arm names are ROS name tokens ([A-Za-z][A-Za-z0-9_]*)')
     d = ARM_DEFAULTS

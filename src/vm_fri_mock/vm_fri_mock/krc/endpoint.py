@@ -18,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-from vm_control.robots import load_arm
+from vm_description.robots import load_arm
 from vm_fri_mock.errors import FriCodecError
 from vm_fri_mock.fri import LBR_MNJ, CmdDatagram, FriState, MsrDatagram, decode_cmd, encode_msr, next_seq
 from vm_fri_mock.krc.arm_sim import ArmSim
@@ -40,7 +40,7 @@ class ArmEndpoint:
     """Socket, simulation, state machine, quality and counters of one arm (driven by KrcServer)."""
 
     def __init__(self, arm: ArmConfig, krc: KrcConfig, log: Callable[[str, str], None]) -> None:
-        """Binds the socket. Raises: vm_control ConfigError (robot file), KrcConfigError, OSError (bind)."""
+        """Binds the socket. Raises: vm_description ConfigError (robot file), KrcConfigError, OSError (bind)."""
         self.config, self.name = arm, arm.name
         self.stats = ArmStats()
         self.model = load_arm(arm.robot)

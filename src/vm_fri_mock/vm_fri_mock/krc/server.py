@@ -82,7 +82,7 @@ class KrcServer:
         """Reads the config and binds every arm's socket.
 
         Raises:
-            KrcConfigError (config), vm_control ConfigError (robot model), OSError (bind).
+            KrcConfigError (config), vm_description ConfigError (robot model), OSError (bind).
         """
         self.config = config if isinstance(config, KrcConfig) else KrcConfig.from_dict(config)
         self.log = log or _default_log

@@ -14,8 +14,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 import pinocchio as pin
 
-from vm_control.errors import ConfigError, ConfigurationError
-from vm_control.paths import config_dir
+from vm_description.errors import ConfigError, ConfigurationError
+from vm_description.paths import robots_dir
 
 __all__ = [
     'ROBOTS_DIR', 'KNOWN_ARMS', 'KNOWN_BASES', 'ArmModel', 'MobileBaseModel', 'load_arm',
@@ -23,7 +23,7 @@ __all__ = [
 ]
 
 
-ROBOTS_DIR = config_dir() / 'robots'  # read once at import; see vm_control.paths
+ROBOTS_DIR = robots_dir()  # read once at import; see vm_description.paths
 KNOWN_ARMS = {'lwr4': 'lwr4.urdf', 'pa10': 'pa10_7c.urdf', 'pa10_set_b': 'pa10_7c_set_b.urdf'}
 KNOWN_BASES = {'xr4000': 'xr4000.urdf'}
 
