@@ -90,6 +90,45 @@ def test_jacobian_rows_in_fri_order(lwr):
     assert np.linalg.norm(g) > 1.0                          # gravity torques of an LWR out of the singularity
 
 
+def test_step_is_the_vectorised_formula_bit_for_bit(lwr):
+    """ArmSim.step computes joint by joint on Python floats: the same bits as the numpy expressions."""
+    rng = np.random.default_rng(7)
+    sim = ArmSim(lwr, Q0)
+    for _ in range(200):
+        q, dq = sim.q.copy(), sim.dq.copy()
+        q_cmd = Q0 + rng.normal(size=7) * 0.05
+        k, d = rng.uniform(0.0, 5000.0, 7), rng.uniform(0.0, 1.0, 7)
+        tau_add, tau_ext, perturb = rng.normal(size=7), rng.normal(size=7) * 5.0, rng.normal(size=7) * 0.01
+        p11, p12, p21, p22, g1 = impedance_transition(k, d, sim.inertia, 0.002)
+        e, b = q - q_cmd, (tau_add + tau_ext) / sim.inertia
+        q_want = q_cmd + (p11 * e + p12 * dq + g1 * b) + perturb * 0.002
+        dq_want = p21 * e + p22 * dq + p12 * b
+        sim.step(0.002, q_cmd, k, d, tau_add, tau_ext, perturb)
+        assert sim.q.tobytes() == q_want.tobytes() and sim.dq.tobytes() == dq_want.tobytes()
+        trq = k * (q_cmd - sim.q) - 2.0 * d * np.sqrt(k * sim.inertia) * sim.dq + tau_add
+        assert sim.impedance_torque(q_cmd, k, d, tau_add).tobytes() == trq.tobytes()
+
+
+def test_measured_quantities_written_into_given_arrays(lwr):
+    """``out``: the same values written where the caller wants them (views of a datagram being built)."""
+    sim = ArmSim(lwr, Q0)
+    tau = np.array([0.0, 3.0, 0.0, -2.0, 0.0, 1.0, 0.0])
+    words = np.zeros(100)
+    M, g, J, ft, trq = (words[:49].reshape(7, 7), words[49:56], words[56:98].reshape(6, 7), np.empty(6),
+                        np.empty(7))
+    assert sim.mass_gravity(out=(M, g))[0] is M
+    M_new, g_new = sim.mass_gravity()
+    assert M.tobytes() == M_new.tobytes() and g.tobytes() == g_new.tobytes() and np.array_equal(M, M.T)
+    assert sim.jacobian_fri(out=J) is J and J.tobytes() == sim.jacobian_fri().tobytes()
+    assert sim.tcp_ft(tau, out=ft) is ft and ft.tobytes() == sim.tcp_ft(tau).tobytes()
+    assert sim.tcp_ft(np.zeros(7), out=ft) is ft and not ft.any()
+    k, d = np.full(7, 800.0), np.full(7, 0.7)
+    sim.impedance_torque(Q0 + 0.01, k, d, tau, out=trq)
+    assert trq.tobytes() == sim.impedance_torque(Q0 + 0.01, k, d, tau).tobytes()
+    with pytest.raises(ValueError):                          # M is written through a flat view
+        sim.mass_gravity(out=(np.zeros((7, 14))[:, ::2], g))
+
+
 def test_joint_stops_at_position_limits(lwr):
     sim = ArmSim(lwr, np.zeros(7))
     q_cmd = np.zeros(7)

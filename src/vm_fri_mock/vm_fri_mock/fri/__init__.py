@@ -8,6 +8,8 @@ snake_case names; arrays are float64 numpy in the objects, float32 on the wire.
 decode_* and encode_* check everything a KRC or a remote would trip over (length, datagramId,
 packetSize, NaN/inf, array shapes, integer ranges) and raise a vm_fri_mock.errors.FriCodecError
 subclass; they never return a partial object, and nothing encode_* returns is refused by decode_*.
+MsrWriter (writer.py) is a sender's fast path to encode_msr's bytes: the fields stay in place between
+datagrams and are written, not gathered.
 """
 
 from vm_fri_mock.fri.codec import decode_cmd, decode_msr, encode_cmd, encode_msr
@@ -16,11 +18,12 @@ from vm_fri_mock.fri.protocol import (CART_IMP_FLAGS, CMD_DATAGRAM_ID, CMD_SIZE,
                                       FRI_CART_VEC, FRI_USER_SIZE, JNT_IMP_FLAGS, JNT_POS_FLAGS, LBR_MNJ,
                                       MSR_DATAGRAM_ID, MSR_SIZE, CmdFlags, FriControl, FriQuality, FriState,
                                       next_seq)
+from vm_fri_mock.fri.writer import MsrWriter
 
 __all__ = [
     'CART_IMP_FLAGS', 'CMD_DATAGRAM_ID', 'CMD_SIZE', 'DEFAULT_PORT', 'FRI_CART_FRM_DIM', 'FRI_CART_VEC',
     'FRI_USER_SIZE', 'JNT_IMP_FLAGS', 'JNT_POS_FLAGS', 'LBR_MNJ', 'MSR_DATAGRAM_ID', 'MSR_SIZE',
     'CmdData', 'CmdDatagram', 'CmdFlags', 'FriControl', 'FriQuality', 'FriState', 'Head', 'Intf', 'Krl',
-    'MsrData', 'MsrDatagram', 'Robot', 'Stat',
+    'MsrData', 'MsrDatagram', 'MsrWriter', 'Robot', 'Stat',
     'decode_cmd', 'decode_msr', 'encode_cmd', 'encode_msr', 'next_seq',
 ]

@@ -3,12 +3,20 @@
 The whole datagram is read as float32 words (word = byte offset / 4) into one float64 array whose
 slices become the objects' arrays; integer fields go through struct at their byte offsets. One
 vectorised test checks every float at once; only when it fails does a slow path find the field to name.
+
+Speed (the bridge decodes and encodes at 500 Hz per arm, the KRC mock too): numpy calls on arrays this
+small cost their call overhead, not their arithmetic, so each direction uses as few as it can. Encoding
+first tries one ``np.concatenate`` of every array field (shapes checked up front, as a tuple); anything
+it cannot take (a list, a wrong shape or type, a value beyond float32) goes to the general field-by-field
+path, which produces the same bytes or names the offending field. Reductions (``.all()``, ``.max()``)
+cost about three element-wise calls, so the checks compare a boolean array's bytes with all-true bytes.
 """
 
 from __future__ import annotations
 
 import math
 import struct
+from dataclasses import fields
 from enum import IntEnum
 from functools import reduce
 from itertools import combinations
@@ -41,6 +49,12 @@ _CMD_FLOATS = (
 )
 _MSR_INT_WORDS = np.array([0, 1, *range(18, 35), 36, 44, 45, 46])   # head, krl ints+bools, u16/u32 fields
 _CMD_INT_WORDS = np.array([0, 1, *range(18, 36)])                   # head, krl ints+bools, cmd_flags
+# Fast encode: scalar float words, then the array fields that fill the words from _*_ARRAYS_FROM to the end.
+_MSR_SCALAR_WORDS = (35, 37, 38, 39, 40, 41, 42, 43)
+_MSR_SCALARS = attrgetter('intf.timestamp', 'intf.desired_msr_sample_time', 'intf.desired_cmd_sample_time',
+                          'intf.safety_limits', 'intf.stat.answer_rate', 'intf.stat.latency', 'intf.stat.jitter',
+                          'intf.stat.miss_rate')
+_MSR_ARRAYS_FROM, _CMD_ARRAYS_FROM = 47, 36
 _HEAD = struct.Struct('<4H')             # byte 0
 _KRL_INTS = struct.Struct('<16i2H')      # byte 72: int_data, bool_data, fill
 _MSR_136 = struct.Struct('<2Hf2H7fI4H')  # byte 136: bool_data, fill, all of intf, robot's u16s
@@ -60,7 +74,26 @@ def _slots(table: tuple) -> tuple:
     return tuple((name, attrgetter(name), w, w + math.prod(shape), shape) for name, w, shape in table)
 
 
+def _keep_mask(int_words: np.ndarray, size: int) -> np.ndarray:
+    """uint32 words: all ones on float words, 0 on integer words (``bits & mask`` zeroes the integers)."""
+    mask = np.full(size // 4, 0xFFFFFFFF, np.uint32)
+    mask[int_words] = 0
+    return mask
+
+
+def _arrays_after(table: tuple, first_word: int) -> tuple[attrgetter, tuple]:
+    """(getter of every array field from ``first_word`` on, in word order; their shapes)."""
+    rows = [(name, shape) for name, w, shape in table if w >= first_word]
+    return attrgetter(*(name for name, _ in rows)), tuple(shape for _, shape in rows)
+
+
 _MSR_SLOTS, _CMD_SLOTS = _slots(_MSR_FLOATS), _slots(_CMD_FLOATS)
+_MSR_KEEP, _CMD_KEEP = _keep_mask(_MSR_INT_WORDS, MSR_SIZE), _keep_mask(_CMD_INT_WORDS, CMD_SIZE)
+_MSR_ARRAYS, _MSR_ARRAY_SHAPES = _arrays_after(_MSR_FLOATS, _MSR_ARRAYS_FROM)
+_CMD_ARRAYS, _CMD_ARRAY_SHAPES = _arrays_after(_CMD_FLOATS, _CMD_ARRAYS_FROM)
+_FLT_MAX_WORDS = {n: np.full(n, _FLT_MAX) for n in (MSR_SIZE // 4, CMD_SIZE // 4)}
+_ALL_TRUE = {n: b'\x01' * n for n in (MSR_SIZE // 4, CMD_SIZE // 4)}
+_SHAPE = attrgetter('shape')
 
 
 def _tiles(slots: tuple, int_words: np.ndarray, size: int) -> bool:
@@ -69,6 +102,14 @@ def _tiles(slots: tuple, int_words: np.ndarray, size: int) -> bool:
 
 
 assert _tiles(_MSR_SLOTS, _MSR_INT_WORDS, MSR_SIZE) and _tiles(_CMD_SLOTS, _CMD_INT_WORDS, CMD_SIZE)
+# The fast encode covers every float word: krl.real_data at word 2, the scalars, the arrays to the end.
+assert _MSR_SCALAR_WORDS == tuple(w for _, w, shape in _MSR_FLOATS if not shape)
+assert [(n, w) for n, w, shape in _MSR_FLOATS if shape and w < _MSR_ARRAYS_FROM] == [('krl.real_data', 2)]
+assert [(n, w) for n, w, _ in _CMD_FLOATS if w < _CMD_ARRAYS_FROM] == [('krl.real_data', 2)]
+assert max(_MSR_INT_WORDS) < _MSR_ARRAYS_FROM and max(_CMD_INT_WORDS) < _CMD_ARRAYS_FROM
+# decode_* build MsrData and CmdData positionally, in the tables' word order.
+assert [f.name for f in fields(MsrData)] == [n[5:] for n, _, _ in _MSR_FLOATS if n.startswith('data.')]
+assert [f.name for f in fields(CmdData)][1:] == [n[4:] for n, _, _ in _CMD_FLOATS if n.startswith('cmd.')]
 
 
 def _check_head(kind: str, size: int, ident: int, want_size: int, want_ident: int) -> None:
@@ -153,12 +194,39 @@ def _floats(kind: str, obj: object, slots: tuple, n_words: int) -> np.ndarray:
     return f
 
 
-def _words(kind: str, buf: bytes, int_words: np.ndarray, slots: tuple) -> np.ndarray:
-    """The datagram as float64 words, integer words 0; raises if a float field is NaN/inf."""
-    bits = np.frombuffer(buf, '<u4').copy()
-    bits[int_words] = 0   # integer words may look like (signalling) NaNs
-    f = bits.view('<f4')
-    if not np.isfinite(f).all():   # isfinite, unlike a cast or a dot, does not warn on signalling NaNs
+def _in_float32_range(f: np.ndarray) -> bool:
+    """Every word of ``f`` (float64) a finite float32: |x| <= FLT_MAX (False on NaN and inf), no warning."""
+    return (np.abs(f) <= _FLT_MAX_WORDS[f.size]).tobytes() == _ALL_TRUE[f.size]
+
+
+def _fast_floats(real_data: object, scalars: tuple, scalar_words: tuple, arrays: tuple, shapes: tuple,
+                 first_word: int, n_words: int) -> np.ndarray | None:
+    """The float words of the usual datagram in one concatenate, or None for the general path.
+
+    None when an array field is not an ndarray of its shape, a value does not convert the way the
+    general path would take it, or a value is not a finite float32 (the general path names the field).
+    """
+    try:
+        if real_data.shape != (FRI_USER_SIZE,) or tuple(map(_SHAPE, arrays)) != shapes:
+            return None
+        f = np.zeros(n_words)
+        f[2:18] = real_data
+        for w, value in zip(scalar_words, scalars):
+            f[w] = value
+        np.concatenate(arrays, axis=None, out=f[first_word:])   # casting same_kind: numbers only
+    except (AttributeError, TypeError, ValueError):
+        return None
+    return f if _in_float32_range(f) else None
+
+
+def _words(kind: str, buf: bytes, keep: np.ndarray, slots: tuple) -> np.ndarray:
+    """The datagram as float64 words, integer words 0; raises if a float field is NaN/inf.
+
+    ``keep`` zeroes the integer words (they may look like signalling NaNs) in the same call that copies
+    the bits out of ``buf``; isfinite, unlike a cast or a dot, does not warn on signalling NaNs.
+    """
+    f = (np.frombuffer(buf, '<u4') & keep).view(np.float32)   # native order after the &: same values
+    if np.isfinite(f).tobytes() != _ALL_TRUE[f.size]:
         raise _non_finite(kind, f, slots)
     return f.astype(np.float64)
 
@@ -176,16 +244,15 @@ def decode_msr(buf: bytes) -> MsrDatagram:
     _check_head(kind, size, ident, MSR_SIZE, MSR_DATAGRAM_ID)
     (bool_data, fill, timestamp, state, quality, msr_dt, cmd_dt, safety, answer_rate, latency, jitter, miss_rate,
      miss_counter, power, control, error, warning) = _MSR_136.unpack_from(buf, 136)
-    f = _words(kind, buf, _MSR_INT_WORDS, _MSR_SLOTS)
+    f = _words(kind, buf, _MSR_KEEP, _MSR_SLOTS)
     intf = Intf(timestamp, _enum(kind, 'intf.state', state, _STATES),
                 _enum(kind, 'intf.quality', quality, _QUALITIES), msr_dt, cmd_dt, safety,
                 Stat(answer_rate, latency, jitter, miss_rate, miss_counter))
     robot = Robot(power, _enum(kind, 'robot.control', control, _CONTROLS), error, warning, f[47:54])
-    data = MsrData(
-        msr_jnt_pos=f[54:61], msr_cart_pos=f[61:73], cmd_jnt_pos=f[73:80], cmd_jnt_pos_fri_offset=f[80:87],
-        cmd_cart_pos=f[87:99], cmd_cart_pos_fri_offset=f[99:111], msr_jnt_trq=f[111:118],
-        est_ext_jnt_trq=f[118:125], est_ext_tcp_ft=f[125:131], jacobian=f[131:173].reshape(6, 7),
-        mass_matrix=f[173:222].reshape(7, 7), gravity=f[222:229])
+    data = MsrData(   # positional, in field order: msr_jnt_pos, msr_cart_pos, cmd_jnt_pos, cmd_jnt_pos_fri_offset,
+        # cmd_cart_pos, cmd_cart_pos_fri_offset, msr_jnt_trq, est_ext_jnt_trq, est_ext_tcp_ft, jacobian, mass, gravity
+        f[54:61], f[61:73], f[73:80], f[80:87], f[87:99], f[99:111], f[111:118], f[118:125], f[125:131],
+        f[131:173].reshape(6, 7), f[173:222].reshape(7, 7), f[222:229])
     krl = Krl(f[2:18], np.frombuffer(buf, '<i4', FRI_USER_SIZE, 72).copy(), bool_data, fill)
     return MsrDatagram(Head(send, refl, size, ident), krl, intf, robot, data)
 
@@ -202,7 +269,9 @@ def encode_msr(msr: MsrDatagram) -> bytes:
     state = _enum(kind, 'intf.state', intf.state, _STATES)
     quality = _enum(kind, 'intf.quality', intf.quality, _QUALITIES)
     control = _enum(kind, 'robot.control', robot.control, _CONTROLS)
-    out = _floats(kind, msr, _MSR_SLOTS, MSR_SIZE // 4).astype('<f4')
+    f = _fast_floats(krl.real_data, _MSR_SCALARS(msr), _MSR_SCALAR_WORDS, _MSR_ARRAYS(msr), _MSR_ARRAY_SHAPES,
+                     _MSR_ARRAYS_FROM, MSR_SIZE // 4)
+    out = (_floats(kind, msr, _MSR_SLOTS, MSR_SIZE // 4) if f is None else f).astype('<f4')
     int_data = _int_data(kind, krl.int_data)
     try:
         _HEAD.pack_into(out, 0, head.send_seq_count, head.refl_seq_count, head.packet_size, head.datagram_id)
@@ -229,10 +298,9 @@ def decode_cmd(buf: bytes) -> CmdDatagram:
     send, refl, size, ident = _HEAD.unpack_from(buf, 0)
     _check_head(kind, size, ident, CMD_SIZE, CMD_DATAGRAM_ID)
     bool_data, fill, flags = _CMD_136.unpack_from(buf, 136)
-    f = _words(kind, buf, _CMD_INT_WORDS, _CMD_SLOTS)
+    f = _words(kind, buf, _CMD_KEEP, _CMD_SLOTS)
     flags = _KNOWN_FLAGS.get(flags) or CmdFlags(flags)   # unknown bits are kept (IntFlag boundary KEEP)
-    cmd = CmdData(flags, jnt_pos=f[36:43], cart_pos=f[43:55], add_jnt_trq=f[55:62], add_tcp_ft=f[62:68],
-                  jnt_stiffness=f[68:75], jnt_damping=f[75:82], cart_stiffness=f[82:88], cart_damping=f[88:94])
+    cmd = CmdData(flags, f[36:43], f[43:55], f[55:62], f[62:68], f[68:75], f[75:82], f[82:88], f[88:94])   # field order
     krl = Krl(f[2:18], np.frombuffer(buf, '<i4', FRI_USER_SIZE, 72).copy(), bool_data, fill)
     return CmdDatagram(Head(send, refl, size, ident), krl, cmd)
 
@@ -246,7 +314,8 @@ def encode_cmd(cmd: CmdDatagram) -> bytes:
     kind = 'command'
     head, krl = cmd.head, cmd.krl
     _check_head(kind, head.packet_size, head.datagram_id, CMD_SIZE, CMD_DATAGRAM_ID)
-    out = _floats(kind, cmd, _CMD_SLOTS, CMD_SIZE // 4).astype('<f4')
+    f = _fast_floats(krl.real_data, (), (), _CMD_ARRAYS(cmd), _CMD_ARRAY_SHAPES, _CMD_ARRAYS_FROM, CMD_SIZE // 4)
+    out = (_floats(kind, cmd, _CMD_SLOTS, CMD_SIZE // 4) if f is None else f).astype('<f4')
     int_data = _int_data(kind, krl.int_data)
     try:
         _HEAD.pack_into(out, 0, head.send_seq_count, head.refl_seq_count, head.packet_size, head.datagram_id)

@@ -27,9 +27,23 @@ Measurements (what the msr datagram reports):
   to FRI's X Y Z RZ RY RX.
 * msr_cart_pos: T_base_flange as 3x4 row-major; mass_matrix: M(q) (Pinocchio crba, the full symmetric
   matrix); gravity: g(q) [Nm] (Pinocchio, gravity -z of the base).
+
+Cost (the mock runs this for every arm every 2 ms): on 7-element arrays a numpy call costs its call
+overhead (~0.4 us, a reduction such as ``.any()`` ~1.3 us), not its arithmetic, so the hot paths use as
+few as they can. The joint step runs on Python floats (_joint_steps), limit tests compare Python lists,
+the damping coefficient is cached like the transition matrices, the kinematics are recomputed only when
+q changed (an arm held in OFF or at rest in MON keeps the same q bit for bit), and the measured
+quantities can be written straight into a caller's arrays (``out``: views of the datagram being built).
+Every value is still the same IEEE operations in the same order as the formulas above spell them, so
+the results are bit for bit those of the plain numpy expressions: Python floats and numpy's element-wise
+loops round alike (neither fuses a multiply-add), ``J.dot`` and ``J @`` call the same BLAS routine on
+these shapes, and ``take`` copies what fancy indexing copies. The 3x3 rotations stay ``@``: for them
+matmul and dot do round differently.
 """
 
 from __future__ import annotations
+
+from operator import gt, lt
 
 import numpy as np
 import pinocchio as pin
@@ -42,7 +56,16 @@ __all__ = ['ArmSim', 'FRI_JACOBIAN_ROWS', 'impedance_transition']
 FRI_JACOBIAN_ROWS = np.array([0, 1, 2, 5, 4, 3])   # Pinocchio's vx vy vz wx wy wz -> FRI's X Y Z RZ RY RX
 FT_ORDER = np.array([0, 1, 2, 5, 4, 3])            # fx fy fz mx my mz -> Fx Fy Fz Tz Ty Tx
 _REG_I = 1e-9 * np.eye(6)
-_LOWER = np.tril_indices(7, -1)
+# Flat row-major index of the symmetric M from crba's upper triangle: entry (i, j) <- (min, max).
+_SYMMETRIC_FROM_UPPER = np.array([min(i, j) * 7 + max(i, j) for i in range(7) for j in range(7)])
+
+
+def _zeros(out: np.ndarray | None, n: int) -> np.ndarray:
+    """``out`` set to 0, or new zeros (n,)."""
+    if out is None:
+        return np.zeros(n)
+    out[:] = 0.0
+    return out
 
 
 def impedance_transition(k: np.ndarray, d: np.ndarray, m: np.ndarray, dt_s: float) -> tuple[np.ndarray, ...]:
@@ -70,6 +93,24 @@ def impedance_transition(k: np.ndarray, d: np.ndarray, m: np.ndarray, dt_s: floa
     return p11, p12, p21, p22, g1
 
 
+def _joint_steps(q_cmd: list, q: list, dq: list, tau_add: list, tau_ext: list, m: list, p11: list, p12: list,
+                 p21: list, p22: list, g1: list) -> tuple[list, list]:
+    """(q', dq') of every joint, on Python floats: the impedance step of ArmSim.step, joint by joint.
+
+    Per joint, e = q - q_cmd, b = (tau_add + tau_ext) / m, q' = q_cmd + (p11 e + p12 dq + g1 b),
+    dq' = p21 e + p22 dq + p12 b: the IEEE operations of the vectorised form, in the same order (no
+    fused multiply-add either way), so the same bits; on 7 joints ~30 % cheaper than 14 numpy calls.
+    """
+    q_new, dq_new = [], []
+    for qc_i, q_i, v_i, ta_i, te_i, m_i, a11, a12, a21, a22, c1 in zip(q_cmd, q, dq, tau_add, tau_ext, m,
+                                                                      p11, p12, p21, p22, g1):
+        e = q_i - qc_i                                  # spring acts on the error; the input is the rest
+        b = (ta_i + te_i) / m_i
+        q_new.append(qc_i + (a11 * e + a12 * v_i + c1 * b))
+        dq_new.append(a21 * e + a22 * v_i + a12 * b)
+    return q_new, dq_new
+
+
 class ArmSim:
     """State (q, dq) of one arm and its impedance step; kinematics cached for the current q.
 
@@ -88,11 +129,16 @@ class ArmSim:
         M = pin.crba(model.model, model.data, self.q)
         self.inertia = (np.array(inertia, dtype=np.float64) if inertia is not None
                         else np.diag(M).copy() + np.broadcast_to(armature, (model.nq,)))   # [kg m^2]
+        self._inertia = self.inertia.tolist()
         self._key = None
-        self._coef: tuple[np.ndarray, ...] = ()
+        self._coef: list[list[float]] = []             # impedance_transition of _key, as lists
+        self._damping_key: tuple | None = None
+        self._damping_coef = self._zero                # [N m s/rad] 2 d sqrt(k m) of _damping_key
+        self._q_lower, self._q_upper = model.q_lower.tolist(), model.q_upper.tolist()
         self.T_base_flange = np.eye(4)
         self.J = np.zeros((6, model.nq))               # Pinocchio order, base frame
         self._flange_id = model.model.getFrameId(model.flange_frame)
+        self._kinematics_q = b''                       # q.tobytes() of T_base_flange and J
         self.update_kinematics()
 
     @property
@@ -101,50 +147,63 @@ class ArmSim:
         return self.dq + self.dq_perturb
 
     def update_kinematics(self) -> None:
-        """Flange pose and Jacobian at the current q (one Pinocchio pass, ~1.2 us)."""
-        T, J = self.model.fk_jacobian(self.q)
-        self.T_base_flange, self.J = T.copy(), J.copy()
+        """Flange pose and Jacobian at the current q (one Pinocchio pass, ~1.2 us); kept while q is unchanged."""
+        key = self.q.tobytes()
+        if key == self._kinematics_q:
+            return
+        # fk_jacobian returns new arrays (Pinocchio's .homogeneous and getFrameJacobian return by value)
+        self.T_base_flange, self.J = self.model.fk_jacobian(self.q)
+        self._kinematics_q = key
 
     def step(self, dt_s: float, q_cmd: np.ndarray, stiffness: np.ndarray, damping: np.ndarray,
              tau_add: np.ndarray, tau_ext: np.ndarray, dq_perturb: np.ndarray | None = None) -> None:
         """Advance by dt_s [s] with the inputs held; updates the kinematics."""
         key = (dt_s, stiffness.tobytes(), damping.tobytes())
         if key != self._key:
-            self._coef, self._key = impedance_transition(stiffness, damping, self.inertia, dt_s), key
-        p11, p12, p21, p22, g1 = self._coef
-        e = self.q - q_cmd                              # spring acts on the error; the input is the rest
-        b = (tau_add + tau_ext) / self.inertia
-        q = q_cmd + (p11 * e + p12 * self.dq + g1 * b)
-        self.dq = p21 * e + p22 * self.dq + p12 * b
+            coef = impedance_transition(stiffness, damping, self.inertia, dt_s)
+            self._coef, self._key = [c.tolist() for c in coef], key
+        q_list, dq_list = _joint_steps(q_cmd.tolist(), self.q.tolist(), self.dq.tolist(), tau_add.tolist(),
+                                       tau_ext.tolist(), self._inertia, *self._coef)
         if dq_perturb is not None:
-            q = q + dq_perturb * dt_s
+            q_list = [q_i + p_i * dt_s for q_i, p_i in zip(q_list, dq_perturb.tolist())]
         self.dq_perturb = self._zero if dq_perturb is None else dq_perturb
-        lo, hi = self.model.q_lower, self.model.q_upper
-        if (q < lo).any() or (q > hi).any():            # hard stops: no velocity into the stop
+        q, self.dq = np.array(q_list), np.array(dq_list)
+        if any(map(lt, q_list, self._q_lower)) or any(map(gt, q_list, self._q_upper)):   # hard stops:
+            lo, hi = self.model.q_lower, self.model.q_upper                               # no velocity into the stop
             self.dq = np.where(((q <= lo) & (self.dq < 0)) | ((q >= hi) & (self.dq > 0)), 0.0, self.dq)
             q = np.clip(q, lo, hi)
         self.q = q
         self.update_kinematics()
 
     def impedance_torque(self, q_cmd: np.ndarray, stiffness: np.ndarray, damping: np.ndarray,
-                         tau_add: np.ndarray) -> np.ndarray:
-        """[Nm] k (q_cmd - q) - 2 d sqrt(k m) dq + tau_add: msr_jnt_trq (gravity-free)."""
-        return stiffness * (q_cmd - self.q) - 2.0 * damping * np.sqrt(stiffness * self.inertia) * self.dq + tau_add
+                         tau_add: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """[Nm] k (q_cmd - q) - 2 d sqrt(k m) dq + tau_add: msr_jnt_trq (gravity-free); into ``out`` if given."""
+        return np.add(stiffness * (q_cmd - self.q) - self._damping(stiffness, damping) * self.dq, tau_add, out=out)
+
+    def _damping(self, stiffness: np.ndarray, damping: np.ndarray) -> np.ndarray:
+        """[N m s/rad] 2 d sqrt(k m), the same products as written out, kept while k and d are unchanged."""
+        key = (stiffness.tobytes(), damping.tobytes())
+        if key != self._damping_key:
+            self._damping_coef, self._damping_key = 2.0 * damping * np.sqrt(stiffness * self.inertia), key
+        return self._damping_coef
 
     def wrench_to_joint_torque(self, wrench_base: np.ndarray) -> np.ndarray:
         """[Nm] J^T w for a wrench (force [N], moment [Nm]) at the flange origin, in base axes."""
         return self.J.T @ wrench_base
 
-    def tcp_ft(self, tau_ext: np.ndarray) -> np.ndarray:
-        """est_ext_tcp_ft: the flange wrench explaining tau_ext, in the flange frame, Fx Fy Fz Tz Ty Tx."""
-        if not tau_ext.any():
-            return np.zeros(6)
+    def tcp_ft(self, tau_ext: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """est_ext_tcp_ft: the flange wrench explaining tau_ext, in the flange frame, Fx Fy Fz Tz Ty Tx.
+
+        Written into ``out`` (6,) if given, and returned.
+        """
+        if not any(tau_ext.tolist()):                   # like tau_ext.any(), a fifth of the cost
+            return _zeros(out, 6)
         J = self.J
-        _, w_base, info = lapack.dposv(J @ J.T + _REG_I, J @ tau_ext)   # numpy.linalg.solve: 4x the overhead
+        _, w_base, info = lapack.dposv(J.dot(J.T) + _REG_I, J.dot(tau_ext))   # numpy.linalg.solve: 4x the overhead
         if info != 0:
-            return np.zeros(6)
-        R = self.T_base_flange[:3, :3]
-        return np.concatenate((R.T @ w_base[:3], R.T @ w_base[3:]))[FT_ORDER]
+            return _zeros(out, 6)
+        R_T = self.T_base_flange[:3, :3].T
+        return np.concatenate((R_T @ w_base[:3], (R_T @ w_base[3:])[::-1]), out=out)   # FT_ORDER: moment reversed
 
     def flange_pose(self, q: np.ndarray) -> np.ndarray:
         """(4, 4) T_base_flange at another configuration q (finite (7,), not checked); the cache is kept."""
@@ -152,13 +211,20 @@ class ArmSim:
         pin.forwardKinematics(m, d, q)
         return pin.updateFramePlacement(m, d, self._flange_id).homogeneous
 
-    def jacobian_fri(self) -> np.ndarray:
-        """The (6, 7) base-frame Jacobian with rows X Y Z RZ RY RX."""
-        return self.J[FRI_JACOBIAN_ROWS]
+    def jacobian_fri(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The (6, 7) base-frame Jacobian with rows X Y Z RZ RY RX (into ``out`` if given)."""
+        return self.J.take(FRI_JACOBIAN_ROWS, axis=0, out=out, mode='clip')   # clip: out is not buffered
 
-    def mass_gravity(self) -> tuple[np.ndarray, np.ndarray]:
-        """(M(q) symmetric (7, 7) [kg m^2], g(q) (7,) [Nm]) from Pinocchio."""
+    def mass_gravity(self, out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(M(q) symmetric (7, 7) [kg m^2], g(q) (7,) [Nm]) from Pinocchio.
+
+        ``out``: (M, g) to write into (M C-contiguous, e.g. views of a datagram being built), returned.
+        """
+        M, g = out if out is not None else (np.empty((7, 7)), np.empty(7))
+        if not M.flags.c_contiguous:
+            raise ValueError('mass_gravity: out M must be C-contiguous')
         m, d = self.model.model, self.model.data
-        M = pin.crba(m, d, self.q).copy()     # upper triangle only
-        M[_LOWER] = M.T[_LOWER]
-        return M, pin.computeGeneralizedGravity(m, d, self.q).copy()
+        M_upper = pin.crba(m, d, self.q)                # crba fills the upper triangle only
+        np.take(M_upper, _SYMMETRIC_FROM_UPPER, out=M.reshape(49), mode='clip')   # clip: out is not buffered
+        g[:] = pin.computeGeneralizedGravity(m, d, self.q)
+        return M, g

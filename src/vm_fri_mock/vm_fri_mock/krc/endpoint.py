@@ -1,6 +1,9 @@
 """One simulated arm behind its own UDP endpoint: its socket, receive path, state machine and measurement.
 
-Receive path, per datagram: from remote_host:remote_port? (else rx_wrong_source, not decoded) ->
+Receive path, per datagram: its arrival time is the kernel's receive stamp (SO_TIMESTAMPNS, on Linux),
+put on the monotonic clock, so it does not depend on when the server reads the socket (it reads them all
+once a cycle, just before the cycle's work); without stamps, the time of reading. Then:
+from remote_host:remote_port? (else rx_wrong_source, not decoded) ->
 decode_cmd (FriCodecError: rx_malformed, by error class) -> rx_ok; the KRC's refl_seq_count becomes
 this command's send_seq_count; the answer is classified by the quality monitor (ON_TIME, LATE,
 DUPLICATE, UNKNOWN) and an on-time or late command newer (by refl_seq_count) than any taken before
@@ -9,18 +12,24 @@ becomes the one the next cycle acts on; older late ones are counted (rx_late) bu
 The measurement: see arm_sim.py for the data fields and state_machine.py for the KRL values;
 cmd_cart_pos is the flange pose at cmd_jnt_pos + offset, cmd_cart_pos_fri_offset is all zeros (joint
 modes only), robot.temperature 30 degC, robot.power 0x7F except in OFF (0), timestamp = mock time [s].
+It is written into an fri.MsrWriter that lives as long as the endpoint: the constant fields once, the
+fields of q (msr_jnt_pos, msr_cart_pos, jacobian, mass_matrix, gravity) when q changed, cmd_cart_pos
+when the target changed, the rest every cycle, the arm simulation writing straight into the datagram's
+arrays; then it is encoded in one pass (the bytes encode_msr would give for the same values).
 """
 
 from __future__ import annotations
 
 import socket
+import struct
+import time
 from typing import Callable
 
 import numpy as np
 
 from vm_description.robots import load_arm
 from vm_fri_mock.errors import FriCodecError
-from vm_fri_mock.fri import LBR_MNJ, CmdDatagram, FriState, MsrDatagram, decode_cmd, encode_msr, next_seq
+from vm_fri_mock.fri import LBR_MNJ, CmdDatagram, FriState, MsrWriter, decode_cmd, next_seq
 from vm_fri_mock.krc.arm_sim import ArmSim
 from vm_fri_mock.krc.config import ArmConfig, KrcConfig
 from vm_fri_mock.krc.errors import KrcConfigError
@@ -34,6 +43,11 @@ __all__ = ['ArmEndpoint']
 _POWER_ALL = 0x7F          # robot.power: one bit per drive
 _TEMPERATURE_C = 30.0      # robot.temperature [degC]
 _RCVBUF = 1 << 20          # [bytes] asked for; the kernel caps it at net.core.rmem_max
+_SO_TIMESTAMPNS = getattr(socket, 'SO_TIMESTAMPNS', 35)   # Linux; the socket module does not name it
+_TIMESPEC = struct.Struct('@qq')                          # struct timespec on 64-bit Linux
+_ANCILLARY_SIZE = socket.CMSG_SPACE(_TIMESPEC.size)
+# Members read every cycle, as module names: an enum member looked up on its class costs ~0.2 us (3.11).
+_OFF, _ON_TIME, _LATE, _DUPLICATE = FriState.OFF, Answer.ON_TIME, Answer.LATE, Answer.DUPLICATE
 
 
 class ArmEndpoint:
@@ -64,36 +78,57 @@ class ArmEndpoint:
         except OSError:
             self.sock.close()
             raise
+        try:   # kernel receive stamps: an answer's arrival time whenever the socket is read
+            self.sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+            self._kernel_stamps = hasattr(self.sock, 'recvmsg_into')
+        except OSError:
+            self._kernel_stamps = False
         self.seq = 0                           # send_seq_count of the last measurement
         self.remote_seq = 0                    # send_seq_count of the last valid command (msr refl)
         self.pending: CmdDatagram | None = None
         self._newest_refl = -1                 # refl_seq_count of the newest command taken
         self.tau_ext = np.zeros(self.model.nq)  # [Nm] external torque at the current state
         self.last_latency_s = float('nan')
-        self._msr = MsrDatagram()
-        self._msr.robot.control = arm.control
-        self._msr.robot.temperature = np.full(LBR_MNJ, _TEMPERATURE_C)
-        self._msr.intf.desired_msr_sample_time = self._msr.intf.desired_cmd_sample_time = krc.cycle_s
+        self._msr = MsrWriter()
+        self._msr.control = arm.control
+        self._msr.temperature[:] = _TEMPERATURE_C
+        self._msr.desired_msr_sample_time = self._msr.desired_cmd_sample_time = krc.cycle_s
+        self._msr_cart_pos = self._msr.msr_cart_pos.reshape(3, 4)     # views: T[:3] is written as it is
+        self._cmd_cart_pos = self._msr.cmd_cart_pos.reshape(3, 4)
         self._buf = bytearray(65536)
-        self._cart_key = b''
+        self._cart_key = b''                   # target.tobytes() of the cmd_cart_pos written
+        self._q_key = b''                      # q.tobytes() of the fields of q written
 
     @property
     def local_address(self) -> tuple[str, int]:
         return self.sock.getsockname()
 
     def drain(self, now_ns: Callable[[], int], drop: Callable[[], bool]) -> int:
-        """Receive every datagram waiting on the socket; returns how many. ``drop()``: the cmd-loss fault."""
+        """Receive every datagram waiting on the socket; returns how many. ``drop()``: the cmd-loss fault.
+
+        ``now_ns()``: the server's monotonic clock [ns]; each datagram is stamped with its kernel arrival
+        time on that clock (now_ns() when the kernel gave no stamp).
+        """
         n = 0
+        realtime_minus_monotonic = time.time_ns() - now_ns() if self._kernel_stamps else 0
         while True:
             try:
-                size, addr = self.sock.recvfrom_into(self._buf)
+                if self._kernel_stamps:
+                    size, ancillary, _, addr = self.sock.recvmsg_into([self._buf], _ANCILLARY_SIZE)
+                else:
+                    (size, addr), ancillary = self.sock.recvfrom_into(self._buf), ()
             except (BlockingIOError, InterruptedError):
                 return n
             except OSError:
                 self.stats.rx_errors += 1
                 return n
             n += 1
-            self.on_datagram(bytes(memoryview(self._buf)[:size]), addr, now_ns(), drop)
+            if ancillary:
+                sec, nsec = _TIMESPEC.unpack(ancillary[0][2][:_TIMESPEC.size])
+                t_ns = sec * 1_000_000_000 + nsec - realtime_minus_monotonic
+            else:
+                t_ns = now_ns()
+            self.on_datagram(bytes(memoryview(self._buf)[:size]), addr, t_ns, drop)
 
     def on_datagram(self, data: bytes, addr: tuple, t_ns: int, drop: Callable[[], bool] = lambda: False) -> None:
         """Handle one received datagram (counted in exactly one of rx_ok / rx_malformed / rx_wrong_source)."""
@@ -113,11 +148,11 @@ class ArmEndpoint:
         self.remote_seq = cmd.head.send_seq_count
         refl = cmd.head.refl_seq_count
         kind, latency = self.quality.on_answer(refl, t_ns)
-        if kind == Answer.ON_TIME:
+        if kind == _ON_TIME:
             st.rx_on_time += 1
-        elif kind == Answer.LATE:
+        elif kind == _LATE:
             st.rx_late += 1
-        elif kind == Answer.DUPLICATE:
+        elif kind == _DUPLICATE:
             st.rx_duplicate += 1
             return
         else:
@@ -136,31 +171,29 @@ class ArmEndpoint:
         """Encode the measurement of the current state (next send_seq_count) and open its quality slot."""
         self.seq = next_seq(self.seq)
         sim, sm, q, m = self.sim, self.sm, self.quality, self._msr
-        m.head.send_seq_count, m.head.refl_seq_count = self.seq, self.remote_seq
-        m.krl.int_data[0], m.krl.int_data[1] = int(sm.state), int(sm.last_reason)
-        m.krl.bool_data = 1 if sm.latched else 0
-        i = m.intf
-        i.timestamp, i.state, i.quality = t_s, sm.state, q.quality
-        i.stat.answer_rate, i.stat.miss_rate = q.answer_rate, q.miss_rate
-        i.stat.latency, i.stat.jitter, i.stat.miss_counter = q.latency_s, q.jitter_s, q.miss_counter
-        m.robot.power = 0 if sm.state == FriState.OFF else _POWER_ALL
-        m.robot.error = int(sm.latched)
-        d = m.data
-        d.msr_jnt_pos = sim.q
-        d.msr_cart_pos = sim.T_base_flange[:3].reshape(12)
-        d.cmd_jnt_pos, d.cmd_jnt_pos_fri_offset = sm.krl_jnt_pos, sm.fri_offset
+        m.send_seq_count, m.refl_seq_count = self.seq, self.remote_seq
+        m.int_data[0], m.int_data[1] = int(sm.state), int(sm.last_reason)
+        m.bool_data = 1 if sm.latched else 0
+        m.timestamp, m.state, m.quality = t_s, sm.state, q.quality
+        m.answer_rate, m.latency, m.jitter, m.miss_rate, m.miss_counter = q.statistics()
+        m.power = 0 if sm.state == _OFF else _POWER_ALL
+        m.error = int(sm.latched)
+        q_key = sim.q.tobytes()
+        if q_key != self._q_key:
+            self._q_key, m.msr_jnt_pos[:], self._msr_cart_pos[:] = q_key, sim.q, sim.T_base_flange[:3]
+            sim.jacobian_fri(out=m.jacobian)
+            sim.mass_gravity(out=(m.mass_matrix, m.gravity))
+        m.cmd_jnt_pos[:], m.cmd_jnt_pos_fri_offset[:] = sm.krl_jnt_pos, sm.fri_offset
         target = sm.target
         key = target.tobytes()
         if key != self._cart_key:
-            self._cart_key, d.cmd_cart_pos = key, sim.flange_pose(target)[:3].reshape(12)
-        d.msr_jnt_trq = sim.impedance_torque(target, sm.stiffness, sm.damping, sm.tau_add)
-        d.est_ext_jnt_trq = self.tau_ext
-        d.est_ext_tcp_ft = sim.tcp_ft(self.tau_ext)
-        d.jacobian = sim.jacobian_fri()
-        d.mass_matrix, d.gravity = sim.mass_gravity()
+            self._cart_key, self._cmd_cart_pos[:] = key, sim.flange_pose(target)[:3]
+        sim.impedance_torque(target, sm.stiffness, sm.damping, sm.tau_add, out=m.msr_jnt_trq)
+        m.est_ext_jnt_trq[:] = self.tau_ext
+        sim.tcp_ft(self.tau_ext, out=m.est_ext_tcp_ft)
         q.on_sent(self.seq, t_ns)
         self.stats.cycles += 1
-        return encode_msr(m)
+        return m.finish()
 
     def close(self) -> None:
         self.sock.close()

@@ -27,14 +27,17 @@ No public source gives the KRC's numeric thresholds, so the mock defines its own
 Answers are classified: ON_TIME (reflects the open slot), LATE (reflects an older measurement that
 was not answered in time), DUPLICATE (its measurement was answered already), UNKNOWN (reflects no
 measurement of the last 1024).
+
+Cost: this runs for every arm every cycle. The rings are Python lists, not numpy arrays (they are read
+and written one element at a time, and a numpy element access costs several times a list's; the sums
+are the same float arithmetic), and the quality of every possible count of answered slots is graded
+once, at the start, into a table.
 """
 
 from __future__ import annotations
 
 import math
 from enum import IntEnum
-
-import numpy as np
 
 from vm_fri_mock.fri import FriQuality
 from vm_fri_mock.krc.config import QualityConfig
@@ -53,23 +56,28 @@ class Answer(IntEnum):
     UNKNOWN = 3
 
 
+# Returned every cycle, as module names: an enum member looked up on its class costs ~0.2 us (3.11).
+_ON_TIME, _LATE, _DUPLICATE, _UNKNOWN = Answer.ON_TIME, Answer.LATE, Answer.DUPLICATE, Answer.UNKNOWN
+
+
 class QualityMonitor:
     """Slot bookkeeping and the quality of one FRI link (see the module docstring)."""
 
     def __init__(self, config: QualityConfig | None = None) -> None:
         self.config = config = config or QualityConfig()
         n = config.window
-        self._seq = np.full(RING, -1, dtype=np.int64)
-        self._sent_ns = np.zeros(RING, dtype=np.int64)
-        self._answered = np.zeros(RING, dtype=bool)
+        self._seq = [-1] * RING
+        self._sent_ns = [0] * RING
+        self._answered = [False] * RING
         self._open = -1                                  # seq of the open slot
         self._open_latency = math.nan
-        self._ok = np.zeros(n, dtype=bool)               # outcome ring: answered within the cycle
-        self._lat = np.zeros(n)                          # latency [s] of answered outcomes, 0 otherwise
+        self._ok = [False] * n                           # outcome ring: answered within the cycle
+        self._lat = [0.0] * n                            # latency [s] of answered outcomes, 0 otherwise
         self._i = 0
         self._n_ok, self._sum, self._sum2 = 0, 0.0, 0.0
         self.miss_counter = 0
         self.quality = FriQuality.UNACCEPTABLE
+        self._grades = tuple(self._grade(n_ok) for n_ok in range(n + 1))   # quality by answered slots
 
     def close_slot(self) -> FriQuality:
         """Decide the open measurement's outcome (call when the next one is due); returns the new quality."""
@@ -91,12 +99,13 @@ class QualityMonitor:
             self.miss_counter += 1
         self._i = (i + 1) % self.config.window
         self._open = -1
-        self.quality = self._grade()
+        self.quality = self._grades[self._n_ok]
         return self.quality
 
-    def _grade(self) -> FriQuality:
+    def _grade(self, n_ok: int) -> FriQuality:
+        """The quality with n_ok of the window's slots answered in time."""
         n = self.config.window
-        miss = (n - self._n_ok) / n
+        miss = (n - n_ok) / n
         if miss == 0:
             return FriQuality.PERFECT
         if miss <= self.config.ok_miss_rate + 1e-12:
@@ -115,15 +124,20 @@ class QualityMonitor:
         """Classify a command reflecting ``refl``, received at t_ns; returns (kind, latency [s] or nan)."""
         k = refl % RING
         if self._seq[k] != refl:
-            return Answer.UNKNOWN, math.nan
-        latency = (t_ns - int(self._sent_ns[k])) * 1e-9
+            return _UNKNOWN, math.nan
+        latency = (t_ns - self._sent_ns[k]) * 1e-9
         if self._answered[k]:
-            return Answer.DUPLICATE, latency
+            return _DUPLICATE, latency
         self._answered[k] = True
         if refl == self._open:
             self._open_latency = latency
-            return Answer.ON_TIME, latency
-        return Answer.LATE, latency
+            return _ON_TIME, latency
+        return _LATE, latency
+
+    def statistics(self) -> tuple[float, float, float, float, int]:
+        """(answer_rate, latency_s, jitter_s, miss_rate, miss_counter): intf.stat in its field order."""
+        answer_rate = self._n_ok / self.config.window
+        return answer_rate, self.latency_s, self.jitter_s, 1.0 - answer_rate, self.miss_counter
 
     @property
     def answer_rate(self) -> float:

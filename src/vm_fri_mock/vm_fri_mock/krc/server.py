@@ -3,8 +3,12 @@
 Every cycle (cycle_s, default 2 ms) the server, for each arm: closes the quality slot of the previous
 measurement, lets the state machine act on the newest command received, advances the dynamics (all
 arms together, in ``coupling.substeps`` substeps when an object couples two of them), and sends one
-measurement to the arm's remote (through the link faults). Between deadlines it waits in select() on
-all sockets, so answers are timestamped on arrival and the thread sleeps otherwise (no busy loop).
+measurement to the arm's remote (through the link faults). Between deadlines the thread sleeps (no busy
+loop); it wakes once a cycle, at the deadline, and first reads every answer that came (each one carries
+its kernel arrival stamp, so latencies are those of arrival, endpoint.py), then runs the cycle. Waking
+for every answer instead, as a select() on the sockets would, costs two more wake-ups a cycle for two
+arms (~2 % of a core on the 2-core test machine) and changes nothing the quality model sees: an answer
+counts as on time when it arrived before the next measurement is created.
 
 Scheduling: deadlines on the monotonic clock, t_k = t_0 + k cycle_s. When the thread wakes a whole
 cycle or more late, the missed cycles' dynamics are run (mock time stays locked to wall time; no
@@ -48,6 +52,7 @@ from vm_fri_mock.krc.stats import ArmStats, CycleTiming
 __all__ = ['ArmTruth', 'KrcServer', 'Snapshot']
 
 _MAX_CATCH_UP = 50
+_OFF = FriState.OFF        # read every cycle: an enum member looked up on its class costs ~0.2 us (3.11)
 _LOG = logging.getLogger('vm_fri_mock.krc')
 
 
@@ -117,7 +122,10 @@ class KrcServer:
         self._by_fd = {ep.sock.fileno(): ep for ep in self._eps}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._snapshot = self._take_snapshot(time.monotonic_ns())
+        self._no_torque = {ep.name: _read_only(np.zeros(ep.model.nq)) for ep in self._eps}
+        self._truth: tuple = ()                # what snapshot() is built from, replaced every cycle
+        self._snapshot: tuple = (None, None)   # (the _truth it was built from, Snapshot)
+        self._take_snapshot(time.monotonic_ns())
         self._update_external(0.0)
 
     # ---- public ----------------------------------------------------------------------------------
@@ -135,7 +143,15 @@ class KrcServer:
         return self.endpoints[arm].local_address
 
     def snapshot(self) -> Snapshot:
-        return self._snapshot
+        """Every arm's truth after the last cycle (built on the first call after it, then the same object)."""
+        truth = self._truth
+        built_from, snap = self._snapshot
+        if built_from is not truth:
+            t_s, stamp_ns, arms = truth
+            snap = Snapshot(t_s, stamp_ns, {name: ArmTruth(q, dq + dq_perturb, tau_ext, state, quality)
+                                            for name, q, dq, dq_perturb, tau_ext, state, quality in arms})
+            self._snapshot = (truth, snap)
+        return snap
 
     def add_faults(self, entries: list, relative: bool = True) -> tuple:
         """Add fault entries (schema: faults.py) while running; ``relative``: start_s counts from now.
@@ -197,7 +213,7 @@ class KrcServer:
         self._flush_delayed(now)
         if now < next_ns:
             wake = min(next_ns, self._delayed[0][0]) if self._delayed else next_ns
-            self.poll(max(wake - now, 0) * 1e-9)
+            time.sleep(max(wake - now, 0) * 1e-9)      # the answers wait in the sockets, stamped (step polls)
             return next_ns
         late = (now - next_ns) // cycle
         if late > _MAX_CATCH_UP:
@@ -225,7 +241,7 @@ class KrcServer:
     def step(self, now_ns: int | None = None) -> None:
         """One full cycle now: quality, state machines, dynamics, one measurement per arm."""
         start = time.monotonic_ns() if now_ns is None else now_ns
-        self.poll(0.0)                          # answers that came while the thread was not scheduled
+        self.poll(0.0)                          # every answer since the last cycle, stamped on arrival
         for ep in self._eps:
             quality = ep.quality.close_slot()
             ep.sm.update(ep.take_pending(), quality, ep.sim.q, ep.seq)
@@ -239,7 +255,7 @@ class KrcServer:
                     heapq.heappush(self._delayed, (sent + int(delay_s * 1e9), self._delayed_n, ep, data))
                 else:
                     self._send(ep, data)
-        self._snapshot = self._take_snapshot(sent)
+        self._take_snapshot(sent)
         self.timing.record(sent, time.monotonic_ns() - start)
 
     # ---- internals -------------------------------------------------------------------------------
@@ -248,14 +264,14 @@ class KrcServer:
         t0 = self.t_s
         self.cycles += 1
         for ep in self._eps:
-            if ep.sm.state == FriState.OFF and self.t_s >= self.config.open_delay_s:
+            if ep.sm.state == _OFF and self.t_s >= self.config.open_delay_s:
                 ep.sm.open()
         h = self.cycle_s / self._substeps
         for k in range(self._substeps):
             t_mid = t0 + (k + 0.5) * h
             tau_ext = self._external(t_mid, self._coupling_now if k == 0 else None)
             for ep in self._eps:
-                if ep.sm.state == FriState.OFF:
+                if ep.sm.state == _OFF:
                     continue
                 sm = ep.sm
                 ep.sim.step(h, sm.target, sm.stiffness, sm.damping, sm.tau_add, tau_ext[ep.name],
@@ -269,15 +285,17 @@ class KrcServer:
         """
         out = {}
         for ep in self._eps:
+            if not self.faults.has_any(ep.name):
+                out[ep.name] = self._no_torque[ep.name]   # shared, read-only: nothing adds into it
+                continue
             tau = np.zeros(ep.model.nq)
-            if self.faults.has_any(ep.name):
-                pulse = self.faults.joint_torque(ep.name, t_s)
-                if pulse is not None:
-                    tau += pulse
-                w = self.faults.wrench_world(ep.name, t_s)
-                if w is not None:
-                    R = ep.config.T_world_base[:3, :3]
-                    tau += ep.sim.wrench_to_joint_torque(np.concatenate((R.T @ w[:3], R.T @ w[3:])))
+            pulse = self.faults.joint_torque(ep.name, t_s)
+            if pulse is not None:
+                tau += pulse
+            w = self.faults.wrench_world(ep.name, t_s)
+            if w is not None:
+                R = ep.config.T_world_base[:3, :3]
+                tau += ep.sim.wrench_to_joint_torque(np.concatenate((R.T @ w[:3], R.T @ w[3:])))
             out[ep.name] = tau
         if self._pair is not None:
             a, b = self._pair
@@ -305,7 +323,16 @@ class KrcServer:
             _, _, ep, data = heapq.heappop(self._delayed)
             self._send(ep, data)
 
-    def _take_snapshot(self, stamp_ns: int) -> Snapshot:
-        return Snapshot(self.t_s, stamp_ns, {
-            ep.name: ArmTruth(ep.sim.q, ep.sim.velocity, ep.tau_ext, ep.sm.state, ep.quality.quality)
-            for ep in self._eps})   # no copies: the loop replaces these arrays, it never writes into them
+    def _take_snapshot(self, stamp_ns: int) -> None:
+        """Keep what snapshot() needs, cheaply: the Snapshot itself is built only when someone asks.
+
+        No copies: the loop replaces these arrays, it never writes into them.
+        """
+        self._truth = (self.t_s, stamp_ns, tuple(
+            (ep.name, ep.sim.q, ep.sim.dq, ep.sim.dq_perturb, ep.tau_ext, ep.sm.state, ep.quality.quality)
+            for ep in self._eps))
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a

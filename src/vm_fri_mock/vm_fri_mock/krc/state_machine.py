@@ -51,11 +51,14 @@ with the arm's mon_stiffness / mon_damping (in OFF the brakes hold it: no motion
 from __future__ import annotations
 
 from enum import IntEnum
+from itertools import repeat
+from operator import gt, le, lt, sub
 from typing import Callable
 
 import numpy as np
 
-from vm_fri_mock.fri import JNT_IMP_FLAGS, JNT_POS_FLAGS, CmdDatagram, CmdFlags, FriControl, FriQuality, FriState
+from vm_fri_mock.fri import (JNT_IMP_FLAGS, JNT_POS_FLAGS, CmdData, CmdDatagram, CmdFlags, FriControl, FriQuality,
+                             FriState)
 from vm_fri_mock.krc.config import ArmConfig, LimitsConfig, QualityConfig
 from vm_fri_mock.krc.stats import ArmStats
 
@@ -63,6 +66,8 @@ __all__ = ['KrcStateMachine', 'Reason', 'REQUEST_CMD', 'REQUEST_MON']
 
 REQUEST_MON = 0   # cmd.krl.int_data[0]
 REQUEST_CMD = 1
+# Members read every cycle, as module names: an enum member looked up on its class costs ~0.2 us (3.11).
+_MON, _CMD, _UNACCEPTABLE = FriState.MON, FriState.CMD, FriQuality.UNACCEPTABLE
 
 
 class Reason(IntEnum):
@@ -77,6 +82,14 @@ class Reason(IntEnum):
     TORQUE_LIMIT = 6
     FLAGS = 7
     MIRROR = 8
+
+
+_NO_REASON = Reason.NONE
+
+
+def _all_within(values: list, hi: float) -> bool:
+    """0 <= v <= hi for every v: ``x.min() >= 0 and x.max() <= hi`` on a list, NaN failing as there."""
+    return all(map(le, repeat(0.0), values)) and all(map(le, values, repeat(hi)))
 
 
 class KrcStateMachine:
@@ -101,11 +114,28 @@ class KrcStateMachine:
         self._last_refl = 0                                     # refl_seq_count of the last accepted command
         self._mirror_from = 0                                   # first msr seq whose answers must mirror
         self._mirror_logged = False
+        # The every-cycle checks compare Python lists (a numpy reduction costs ~1.3 us on 7 values).
+        self._q_lower, self._q_upper, self._tau_max = q_lower.tolist(), q_upper.tolist(), tau_max.tolist()
+        self._checks = tuple(bool(self.flags & f) for f in (CmdFlags.JNTSTIFF, CmdFlags.JNTDAMP, CmdFlags.JNTTRQ))
+        self._allowed_cycles = 0
+        self._allowed = self._allowed_list = None
+        self._target_of: tuple = ()                             # (krl_jnt_pos, fri_offset) of _target
+        self._target: np.ndarray | None = None
 
     @property
     def target(self) -> np.ndarray:
-        """[rad] the joint position the impedance pulls to: cmd_jnt_pos + cmd_jnt_pos_fri_offset."""
-        return self.krl_jnt_pos + self.fri_offset
+        """[rad] the joint position the impedance pulls to: cmd_jnt_pos + cmd_jnt_pos_fri_offset (read-only).
+
+        Read several times a cycle; recomputed when either array is replaced (this class never writes
+        into them).
+        """
+        krl, offset = self.krl_jnt_pos, self.fri_offset
+        of = self._target_of
+        if not of or of[0] is not krl or of[1] is not offset:
+            target = krl + offset
+            target.setflags(write=False)
+            self._target, self._target_of = target, (krl, offset)
+        return self._target
 
     def open(self) -> None:
         """friOpen: OFF -> MON."""
@@ -119,11 +149,11 @@ class KrcStateMachine:
 
         ``seq``: send_seq_count of the last measurement sent (the next one is seq + 1).
         """
-        if self.state == FriState.CMD:
+        if self.state == _CMD:
             self._in_cmd(cmd, quality, q_msr)
-            if self.state == FriState.MON:              # commands in flight mirror the old position
+            if self.state == _MON:                      # commands in flight mirror the old position
                 self._mirror_from = (seq + 1) & 0xFFFF
-        elif self.state == FriState.MON and cmd is not None:
+        elif self.state == _MON and cmd is not None:
             self._in_mon(cmd, quality)
 
     def _request(self, cmd: CmdDatagram) -> int | None:
@@ -134,7 +164,8 @@ class KrcStateMachine:
         return request
 
     def _in_mon(self, cmd: CmdDatagram, quality: FriQuality) -> None:
-        mirrored = bool(np.all(np.abs(cmd.cmd.jnt_pos - self.target) <= self.limits.mirror_tol_rad))
+        tol = self.limits.mirror_tol_rad
+        mirrored = all(e <= tol for e in np.abs(cmd.cmd.jnt_pos - self.target).tolist())   # np.all(... <= tol)
         if not mirrored and (cmd.head.refl_seq_count - self._mirror_from) & 0xFFFF >= 0x8000:
             return                                      # answers a measurement from before the drop: no verdict
         if not mirrored:
@@ -147,11 +178,11 @@ class KrcStateMachine:
         if request == REQUEST_MON:
             self.latched = Reason.NONE
             return
-        if request != REQUEST_CMD or self.latched != Reason.NONE or quality < self.min_for_cmd:
+        if request != REQUEST_CMD or self.latched != _NO_REASON or quality < self.min_for_cmd:
             return
         reason, detail = (Reason.MIRROR, 'wrong mirror at the switch (interpolation error)') if not mirrored \
             else self.check(cmd, self.target, 1)
-        if reason != Reason.NONE:
+        if reason != _NO_REASON:
             self.latched = self.last_reason = reason
             self.stats.switch_refusals += 1
             self.stats.refusals_by_reason[reason.name] += 1
@@ -163,7 +194,7 @@ class KrcStateMachine:
         self._event('info', f'friStart: MON -> CMD (quality {quality.name})')
 
     def _in_cmd(self, cmd: CmdDatagram | None, quality: FriQuality, q_msr: np.ndarray) -> None:
-        if quality == FriQuality.UNACCEPTABLE:
+        if quality == _UNACCEPTABLE:
             self._drop(Reason.QUALITY, 'quality UNACCEPTABLE: persistent late or missing answers', q_msr)
             return
         if cmd is None:                                         # a missed answer: hold the last command
@@ -177,7 +208,7 @@ class KrcStateMachine:
             return
         cycles = max((cmd.head.refl_seq_count - self._last_refl) & 0xFFFF, 1)
         reason, detail = self.check(cmd, self.target, cycles)
-        if reason != Reason.NONE:
+        if reason != _NO_REASON:
             self._drop(reason, detail, q_msr)
             return
         self._apply(cmd)
@@ -187,19 +218,34 @@ class KrcStateMachine:
 
         ``cycles``: measurement periods since ``last_target`` was commanded (bounds the allowed jump).
         """
-        c, lim = cmd.cmd, self.limits
-        q, flags = c.jnt_pos, c.cmd_flags
-        step = np.abs(q - last_target)
-        allowed = self.max_step * cycles + lim.jump_tol_rad
-        if (flags == self.flags and not (q < self.q_lower).any() and not (q > self.q_upper).any()
-                and not (step > allowed).any()
-                and (not flags & CmdFlags.JNTSTIFF
-                     or (c.jnt_stiffness.min() >= 0 and c.jnt_stiffness.max() <= lim.stiffness_max))
-                and (not flags & CmdFlags.JNTDAMP
-                     or (c.jnt_damping.min() >= 0 and c.jnt_damping.max() <= lim.damping_max))
-                and (not flags & CmdFlags.JNTTRQ or not (np.abs(c.add_jnt_trq) > self.tau_max).any())):
-            return Reason.NONE, ''                              # the fast path, every cycle
-        return self._violation(c, step, allowed, cycles)
+        c = cmd.cmd
+        allowed = self._allowed_jump(cycles)
+        if c.cmd_flags == self.flags and self._within_limits(c, last_target.tolist()):
+            return _NO_REASON, ''                               # the fast path, every cycle
+        return self._violation(c, np.abs(c.jnt_pos - last_target), allowed, cycles)
+
+    def _allowed_jump(self, cycles: int) -> np.ndarray:
+        """[rad] dq_max * cycle * cycles + jump_tol_rad, kept for the last ``cycles`` (1 when answers are on time)."""
+        if cycles != self._allowed_cycles:
+            self._allowed = self.max_step * cycles + self.limits.jump_tol_rad
+            self._allowed_list, self._allowed_cycles = self._allowed.tolist(), cycles
+        return self._allowed
+
+    def _within_limits(self, c: CmdData, last_target: list) -> bool:
+        """check()'s limits for a command with the right flags, joint by joint on lists.
+
+        Each test is the numpy one's comparison (NaN included): ``not (q < lo).any()`` is ``not any(q_i <
+        lo_i)``, ``x.min() >= 0 and x.max() <= hi`` is ``all(0 <= x_i <= hi)``, and the step |q - last| is
+        the same subtraction and abs.
+        """
+        lim, q = self.limits, c.jnt_pos.tolist()
+        if (any(map(lt, q, self._q_lower)) or any(map(gt, q, self._q_upper))
+                or any(map(gt, map(abs, map(sub, q, last_target)), self._allowed_list))):
+            return False
+        stiff, damp, trq = self._checks
+        return ((not stiff or _all_within(c.jnt_stiffness.tolist(), lim.stiffness_max))
+                and (not damp or _all_within(c.jnt_damping.tolist(), lim.damping_max))
+                and (not trq or not any(map(gt, map(abs, c.add_jnt_trq.tolist()), self._tau_max))))
 
     def _violation(self, c, step: np.ndarray, allowed: np.ndarray, cycles: int) -> tuple[Reason, str]:
         """Which check failed, in words (slow path)."""
