@@ -1,4 +1,5 @@
-"""The mobile-base mock: BaseMock alone (circle = BaseCircle, cmd_vel limits and timeout), then the node."""
+"""The mobile-base mock: BaseMock alone (circle = BaseCircle, cmd_vel limits and timeout, cmd_vel overriding
+the circle), then the node."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import yaml
 from conftest import CONFIG
 from node_fixtures import wait_for
 from vm_description.base_motion import BaseCircle
+from vm_description.ramps import ramped_phase
 from vm_fri_mock.base_mock import BaseConfigError, BaseLimits, BaseMock, OdomNoise, world_to_base
 
 START = (1.5, 0.0, math.pi)
@@ -108,6 +110,100 @@ def test_noise_is_seeded_and_off_by_default():
     np.testing.assert_allclose(err.std(axis=0), [0.01, 0.01, 0.005], rtol=0.1)
 
 
+def _world_rates(states) -> np.ndarray:
+    """(vx, vy, wz) in odom of each state, from its base-frame twist and heading."""
+    out = []
+    for s in states:
+        c, si = math.cos(s.pose[2]), math.sin(s.pose[2])
+        out.append([c * s.twist_base[0] - si * s.twist_base[1], si * s.twist_base[0] + c * s.twist_base[1],
+                    s.twist_base[2]])
+    return np.array(out)
+
+
+def _run(base: BaseMock, t0: float, t1: float, cmd=None):
+    """Step every DT over [t0, t1), commanding ``cmd`` before each step; (states, overridden after each)."""
+    states, flags = [], []
+    for t in np.arange(t0, t1, DT):
+        if cmd is not None:
+            base.command(cmd, t)
+        states.append(base.step(t))
+        flags.append(base.overridden)
+    return states, flags
+
+
+# a circle that needs the limits: 0.31 m/s, 0.33 m/s^2 centripetal, a start ramp too short to resume with
+FAST = dict(radius=0.3, period_s=6.0, center_direction=math.pi / 2, ramp_s=0.2)
+
+
+@pytest.mark.parametrize('heading', ['fixed', 'tangent'])
+def test_zero_twist_overrides_the_circle_stops_within_limits_and_the_circle_resumes_smoothly(heading):
+    circle = BaseCircle(heading=heading, **FAST)
+    base = BaseMock('circle', START, circle, LIMITS, cmd_timeout_s=0.3)
+    before, f0 = _run(base, 0.0, 3.0)
+    stop, f1 = _run(base, 3.0, 5.0, cmd=(0.0, 0.0, 0.0))     # the controller's stop, 50 commands a second
+    after, f2 = _run(base, 5.0, 12.0)                        # silence: the circle takes over again
+    states, flags = before + stop + after, np.array(f0 + f1 + f2)
+    t = np.array([s.t_s for s in states])
+    v = _world_rates(states)
+    pose = np.array([s.pose for s in states])
+    assert not flags[:len(before)].any() and flags[len(before):len(before) + len(stop)].all()
+    assert base.overrides == 1 and not base.overridden and base.timeouts == 1
+    # untouched before the override
+    np.testing.assert_allclose(pose[len(before) - 1], circle.sample(t[len(before) - 1], np.array(START))[0],
+                               atol=1e-12)
+    # the stop: decelerating within the limits, at rest as soon as the limits allow
+    v_peak, w_peak = base.circle_peak
+    i_rest = len(before) + int(np.argmax(~np.abs(v[len(before):]).any(axis=1)))
+    assert t[i_rest] - 3.0 <= max(v_peak / LIMITS.linear_acceleration, w_peak / LIMITS.angular_acceleration) + 2 * DT
+    # no velocity step anywhere past the circle's own (unlimited) start ramp: not on stopping, nor on resuming
+    acc = np.diff(v, axis=0) / DT
+    past_ramp = t[1:] > circle.ramp_s + DT
+    assert (np.hypot(acc[past_ramp, 0], acc[past_ramp, 1]) <= LIMITS.linear_acceleration * (1 + 1e-6)).all()
+    assert (np.abs(acc[past_ramp, 2]) <= LIMITS.angular_acceleration * (1 + 1e-6)).all()
+    # the odometry twist is the derivative of the pose (trapezoid: O(dt^2) on the circle, exact while stopping)
+    fd = np.diff(pose, axis=0) / DT
+    np.testing.assert_allclose(fd[past_ramp], 0.5 * (v[1:] + v[:-1])[past_ramp], atol=1e-4)
+    # overridden and at rest: the pose is still, through the timeout, until the circle resumes
+    i_resume = len(before) + len(stop) + int(np.argmin(flags[len(before) + len(stop):]))
+    t_last_cmd = t[len(before) + len(stop) - 1]
+    assert t_last_cmd + 0.3 - 1e-9 <= t[i_resume] <= t_last_cmd + 0.3 + DT + 1e-9
+    np.testing.assert_array_equal(pose[i_rest:i_resume + 1], np.broadcast_to(pose[i_rest], (i_resume + 1 - i_rest, 3)))
+    assert (v[i_rest:i_resume + 1] == 0.0).all()
+    # resumed: the same circle from its paused phase, shifted to the rest pose, its clock ramped up
+    tau_p, ramp = t[len(before) - 1], base.resume_ramp_s
+    assert ramp > circle.ramp_s                               # lengthened: 0.2 s would break the limits
+    offset = pose[i_resume] - circle.sample(tau_p, np.array(START))[0]
+    for i in range(i_resume, len(states), 7):
+        phase, dtau = ramped_phase(t[i] - t[i_resume], ramp)
+        pose_c, rate_c = circle.sample(tau_p + phase, np.array(START))
+        np.testing.assert_allclose(pose[i], pose_c + offset, atol=1e-9)
+        np.testing.assert_allclose(v[i], rate_c * dtau, atol=1e-9)
+    assert math.hypot(*v[-1, :2]) == pytest.approx(v_peak)    # back at full speed
+
+
+def test_bad_twist_mid_circle_is_refused_counted_and_stops_the_base():
+    base = BaseMock('circle', START, CIRCLE, LIMITS, cmd_timeout_s=0.3)
+    _run(base, 0.0, 3.0)
+    with pytest.raises(BaseConfigError, match='cmd_vel'):
+        base.command((0.1, math.inf, 0.0), 3.0)
+    assert base.rejected == 1 and base.commands == 0
+    states, flags = _run(base, 3.0, 3.25)
+    assert all(flags) and (states[-1].twist_base == 0.0).all()
+    states, flags = _run(base, 3.25, 4.0)                    # the timeout ran out: the circle goes on
+    assert not flags[-1] and np.abs(states[-1].twist_base).any()
+
+
+def test_twist_moves_a_still_base_which_then_holds_where_it_stopped():
+    base = BaseMock('still', START, limits=LIMITS, cmd_timeout_s=0.3)
+    states, flags = _run(base, 0.0, 1.0, cmd=(0.2, 0.0, 0.3))
+    assert all(flags) and states[-1].twist_base == pytest.approx([0.2, 0.0, 0.3])
+    states, flags = _run(base, 1.0, 3.0)
+    assert not flags[-1] and base.overrides == 1
+    np.testing.assert_array_equal(states[-1].twist_base, 0.0)
+    np.testing.assert_array_equal(states[-1].pose, states[-50].pose)
+    assert states[-1].pose[0] < START[0] - 0.1                # facing -x: it drove -x and stays there
+
+
 @pytest.mark.parametrize('make, name', [
     (lambda: BaseMock('spin'), 'mode'),
     (lambda: BaseMock('still', (0.0, 0.0)), 'start'),
@@ -190,6 +286,48 @@ def test_node_cmd_vel_limits_and_timeout(ros):
     x_stop = got[-1].pose.pose.position.x
     time.sleep(0.3)
     assert got[-1].pose.pose.position.x == x_stop and x_stop > 0.05
+
+
+def test_node_zero_cmd_vel_stops_the_circle_which_then_resumes(ros):
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from vm_fri_mock.base_mock_node import BaseMockNode
+    from vm_msgs_py.conversions import stamp_to_ns
+    from vm_msgs_py.topics import qos_profile
+
+    a_max = 0.5
+    ctx, add = ros
+    got = []
+    probe = add(Node('probe', context=ctx))
+    probe.create_subscription(Odometry, '/base/odom', got.append, qos_profile('latest', 1000))
+    pub = probe.create_publisher(Twist, '/base/cmd_vel', qos_profile('latest'))
+    node = add(BaseMockNode(context=ctx, parameter_overrides=_params(**{
+        'mode': 'circle', 'circle.radius': 0.1, 'circle.period_s': 4.0, 'circle.ramp_s': 1.0,
+        'limits.linear_acceleration': a_max})))
+    wait_for(lambda: pub.get_subscription_count() >= 1 and len(got) >= 5, description='discovery, odometry')
+    time.sleep(1.2)                                           # past the circle's start ramp
+    t_end = time.monotonic() + 1.0
+    while time.monotonic() < t_end:                           # the controller's stop
+        pub.publish(Twist())
+        time.sleep(0.02)
+    assert node.base.overridden and node.base.overrides == 1
+    hold = [m.pose.pose.position.x for m in got[-20:]]
+    assert hold == [hold[0]] * 20 and got[-1].twist.twist.linear.x == got[-1].twist.twist.linear.y == 0.0
+    wait_for(lambda: not node.base.overridden, description='the circle resuming after cmd_vel.timeout_s')
+    time.sleep(1.5)
+    msgs = list(got)
+    t = np.array([stamp_to_ns(m.header.stamp) - node.t0_ns for m in msgs]) * 1e-9   # as the node: ns since t0
+    xy = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in msgs])
+    v = np.array([[m.twist.twist.linear.x, m.twist.twist.linear.y] for m in msgs])   # heading fixed at 0: odom = base
+    dt = np.diff(t)
+    assert np.ptp(xy[-20:, 0]) > 1e-3                          # moving again
+    # no velocity step beyond the limit, whatever the tick intervals were; twist = derivative of the pose
+    assert (np.hypot(*np.diff(v, axis=0).T) <= a_max * dt * (1 + 1e-6) + 1e-12).all()
+    even = dt < 0.05                                          # the machine is shared: stalls stretch some ticks
+    fd = np.diff(xy, axis=0) / dt[:, None]
+    np.testing.assert_allclose(fd[even], 0.5 * (v[1:] + v[:-1])[even], atol=1e-4)
+    assert node.base.rejected == 0 and node.base.overrides == 1
 
 
 def check_param_file(ctx, make, file: str, node_key: str, overrides=(), **kwargs) -> None:

@@ -10,6 +10,21 @@ Modes of :class:`BaseMock`:
   ``limits`` (linear speed norm, |wz|), reached with bounded acceleration (world frame, norm), and
   ramped to zero when the newest command is older than ``cmd_timeout_s``.
 
+Override (modes ``circle`` and ``still``): a command (:meth:`BaseMock.command`) takes the base from its
+circle or still pose and the base follows it exactly as in ``cmd_vel`` mode -- a zero command (the
+controller's stop when it loses an arm) decelerates it to rest within the acceleration limits, not at
+once: a real base cannot stop at once, and a velocity step would break "twist = derivative of the pose"
+in the odometry the controller closes its loop on. The circle's clock pauses meanwhile. Once no command
+has arrived for ``cmd_timeout_s`` the base decelerates to rest (as in ``cmd_vel`` mode), and from rest
+the circle resumes at the phase where it paused, re-anchored at the rest pose: the whole circle is
+shifted by (rest pose - circle pose at the pause), so the resumed motion is the same circle displaced
+by the override's travel (no path back to plan, and the pose stays the exact integral of the twist;
+each override moves the centre by its own travel -- the controller follows odometry, not the centre).
+The circle's clock restarts with the circle's quintic speed ramp, lengthened if need be to
+:attr:`BaseMock.resume_ramp_s` so that the acceleration stays within ``limits`` (when the circle
+itself does): no velocity step on resuming. A non-finite command is refused (counted in
+:attr:`BaseMock.rejected`) and acts as a zero command received at that time: the base stops.
+
 :meth:`BaseMock.step` returns a :class:`BaseState`: the true pose, the twist in the base frame (what
 nav_msgs/Odometry carries: twist in child_frame_id), and the reported (odometry) values with
 optional seeded white noise. Pose is integrated in the world frame; times in seconds since start.
@@ -23,12 +38,14 @@ from typing import Optional, Sequence
 
 import numpy as np
 from vm_description.base_motion import BaseCircle
+from vm_description.ramps import ramped_phase
 
 from vm_fri_mock.errors import FriError
 
 __all__ = ['MODES', 'BaseConfigError', 'BaseLimits', 'BaseMock', 'BaseState', 'OdomNoise', 'world_to_base']
 
 MODES = ('still', 'circle', 'cmd_vel')
+_QUINTIC_PEAK = 1.875   # max of ds/du of the quintic ramp s(u) = 10u^3 - 15u^4 + 6u^5 (at u = 1/2)
 
 
 class BaseConfigError(FriError, ValueError):
@@ -48,7 +65,8 @@ def _positive(name: str, value: float, zero_ok: bool = False) -> float:
 
 @dataclass(frozen=True)
 class BaseLimits:
-    """Velocity and acceleration limits of cmd_vel mode. The XR4000 has no published numbers: assumptions."""
+    """Limits of commanded motion (mode cmd_vel, overrides) and of resuming the circle. The XR4000 has no
+    published numbers: assumptions."""
 
     linear_velocity: float = 1.0         # [m/s] norm of (vx, vy); the URDF's planar velocity limit
     angular_velocity: float = 1.0        # [rad/s]
@@ -103,8 +121,9 @@ class BaseMock:
         mode: 'still' | 'circle' | 'cmd_vel'.
         start: (x, y, theta) at t = 0 [m, m, rad].
         circle: the circle of mode 'circle' (BaseCircle defaults if None).
-        limits: cmd_vel limits.
-        cmd_timeout_s: a command older than this [s] stops the base (decelerating within limits).
+        limits: limits of commanded motion and of the circle's resume (not of the circle itself).
+        cmd_timeout_s: a command older than this [s] stops the base (decelerating within limits); in
+            modes 'circle' and 'still' the override then ends, once at rest (see the module docstring).
         noise: odometry noise (none if None).
 
     Raises:
@@ -130,8 +149,34 @@ class BaseMock:
         self._cmd: Optional[np.ndarray] = None
         self._cmd_t_s = -math.inf
         self.commands = 0
+        self.rejected = 0                  # non-finite or wrong-size commands refused
         self.timeouts = 0                  # fresh -> stale transitions of the command
+        self.overrides = 0                 # times a command took the base from its circle / still pose
         self._stale = True
+        self._overridden = False
+        self._tau_s = 0.0                  # circle time [s] of the pose last driven by the circle
+        self._resume: Optional[tuple[float, float]] = None   # (t_s, tau_s) of the newest resume
+        self._offset = np.zeros(3)         # (x, y, theta) shift of the circle by the resumes so far
+
+    @property
+    def overridden(self) -> bool:
+        """True from the first fresh command in mode 'circle' or 'still' until the base rests after its timeout."""
+        return self._overridden
+
+    @property
+    def resume_ramp_s(self) -> float:
+        """[s] speed ramp of the circle's clock on resuming: ``circle.ramp_s``, or longer if the limits need it.
+
+        Resuming at full speed, the world acceleration is the ramp's tangential part (<= 1.875 v / T)
+        beside the circle's centripetal r w^2; its norm stays <= limits.linear_acceleration (if the
+        circle's own r w^2 does), and the heading's (<= 1.875 w / T) <= limits.angular_acceleration.
+        """
+        v, w_theta = self.circle_peak
+        lim = self.limits
+        room = lim.linear_acceleration ** 2 - (v * 2.0 * math.pi / self.circle.period_s) ** 2
+        a_tangential = math.sqrt(room) if room > 0.0 else lim.linear_acceleration
+        return max(self.circle.ramp_s, _QUINTIC_PEAK * v / a_tangential,
+                   _QUINTIC_PEAK * w_theta / lim.angular_acceleration)
 
     @property
     def circle_peak(self) -> tuple[float, float]:
@@ -143,11 +188,13 @@ class BaseMock:
         """Newest velocity command (vx, vy, wz) [m/s, m/s, rad/s] in the base frame, received at ``t_s``.
 
         Raises:
-            BaseConfigError (as value error) for a non-finite or wrong-size command; the base stops.
+            BaseConfigError (as value error) for a non-finite or wrong-size command, counted in ``rejected``;
+            it stands for a zero command at ``t_s``: the base stops.
         """
         v = np.array(twist_base, dtype=float)
         if v.shape != (3,) or not np.isfinite(v).all():
-            self._cmd = None
+            self._cmd, self._cmd_t_s = np.zeros(3), float(t_s)
+            self.rejected += 1
             raise BaseConfigError('cmd_vel', twist_base, 'expected finite (vx, vy, wz); the base stops')
         self._cmd, self._cmd_t_s = v, float(t_s)
         self.commands += 1
@@ -156,11 +203,18 @@ class BaseMock:
         """Advance to time ``t_s`` [s since start] and return the state there."""
         dt = 0.0 if self._t_s is None else max(0.0, t_s - self._t_s)
         self._t_s = t_s
-        if self.mode == 'circle':
-            pose, v_world = self.circle.sample(t_s, self.start)
-            self._pose, self._v_world = np.asarray(pose, float), np.asarray(v_world, float)
-        elif self.mode == 'cmd_vel' and dt > 0.0:
-            self._follow(t_s, dt)
+        if self.mode != 'cmd_vel' and not self._overridden and self._fresh(t_s):
+            self._overridden = True            # the circle's clock pauses at self._tau_s
+            self.overrides += 1
+        if self.mode == 'cmd_vel' or self._overridden:
+            if dt > 0.0:
+                self._follow(t_s, dt)
+            if self._overridden and not self._fresh(t_s) and not self._v_world.any():
+                self._overridden = False       # at rest: re-anchor the circle here, resume its clock
+                self._resume = (t_s, self._tau_s)
+                self._offset = self._pose - self.circle.sample(self._tau_s, self.start)[0]
+        elif self.mode == 'circle':
+            self._pose, self._v_world = self._on_circle(t_s)
         twist = world_to_base(self._pose[2], self._v_world)
         pose_r, twist_r = self._pose.copy(), twist.copy()
         if self.noise.any:
@@ -169,9 +223,22 @@ class BaseMock:
             twist_r += self._rng.normal(0.0, 1.0, 3) * (n.linear_velocity, n.linear_velocity, n.angular_velocity)
         return BaseState(t_s, self._pose.copy(), twist, pose_r, twist_r)
 
+    def _on_circle(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Pose and world rate on the (re-anchored) circle at t_s; the circle's clock runs ramped after a resume."""
+        tau, dtau = t_s, 1.0                   # before any override: BaseCircle exactly
+        if self._resume is not None:
+            phase, dtau = ramped_phase(t_s - self._resume[0], self.resume_ramp_s)
+            tau = self._resume[1] + phase
+        self._tau_s = tau
+        pose, rate = self.circle.sample(tau, self.start)
+        return np.asarray(pose, float) + self._offset, np.asarray(rate, float) * dtau
+
+    def _fresh(self, t_s: float) -> bool:
+        return self._cmd is not None and t_s - self._cmd_t_s <= self.cmd_timeout_s
+
     def _follow(self, t_s: float, dt: float) -> None:
         lim = self.limits
-        fresh = self._cmd is not None and t_s - self._cmd_t_s <= self.cmd_timeout_s
+        fresh = self._fresh(t_s)
         if self._stale != (not fresh):
             self.timeouts += int(not fresh)
             self._stale = not fresh

@@ -4,9 +4,18 @@
 
 Publishes nav_msgs/Odometry on ``/base/odom`` at ``rate_hz`` (100 Hz): frame_id ``odom``,
 child_frame_id ``base_link``, pose in odom, twist in base_link (as nav_msgs requires); covariance
-diagonals from the noise settings. In mode ``cmd_vel`` it follows geometry_msgs/Twist on
-``/base/cmd_vel`` (linear.x, linear.y, angular.z in the base frame). Names, types, QoS from
-vm_msgs_py.topics. Time: the node's clock, t = 0 at the first tick.
+diagonals from the noise settings. It follows geometry_msgs/Twist on ``/base/cmd_vel`` (linear.x,
+linear.y, angular.z in the base frame; clamped to ``limits.*``, reached within the acceleration limits)
+in every mode. In mode ``cmd_vel`` only commands move it; with none for ``cmd_vel.timeout_s`` it
+decelerates to rest. In modes ``circle`` and ``still`` a command overrides the circle (or the still
+pose) for as long as commands keep arriving -- a zero Twist, which the controller sends when it loses an
+arm, decelerates the base to rest within the limits; the circle's clock pauses. With no command for
+``cmd_vel.timeout_s`` the base comes to rest, and the circle resumes from the phase where it paused,
+re-anchored at the rest pose (shifted by the override's travel), its clock ramped up over
+``circle.ramp_s`` or longer if the acceleration limits need it: no jump in pose, phase or velocity.
+Both the override and the resume are logged once. A non-finite Twist is refused (warned at most once a
+second, counted) and stops the base as a zero one would. Names, types, QoS from vm_msgs_py.topics.
+Time: the node's clock, t = 0 at the first tick (or the first command).
 """
 
 from __future__ import annotations
@@ -68,10 +77,8 @@ class BaseMockNode(Node):
                                       f'limits.linear_velocity {limits.linear_velocity} (not applied to circles)')
         spec = topic_spec('base_odom')
         self.pub = self.create_publisher(msg_class(spec.msg_type), spec.pattern, qos_profile(spec.qos_kind))
-        if self.base.mode == 'cmd_vel':
-            spec = topic_spec('base_cmd_vel')
-            self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_cmd_vel,
-                                     qos_profile(spec.qos_kind))
+        spec = topic_spec('base_cmd_vel')
+        self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_cmd_vel, qos_profile(spec.qos_kind))
         self.t0_ns = None
         self.create_timer(1.0 / rate_hz, self._tick)
         self.get_logger().info(f'base mock: mode {self.base.mode}, {rate_hz:g} Hz on {topic_spec("base_odom").pattern}')
@@ -86,11 +93,14 @@ class BaseMockNode(Node):
         try:
             self.base.command((msg.linear.x, msg.linear.y, msg.angular.z), self._now_s()[1])
         except BaseConfigError as err:
-            self.get_logger().warning(str(err), throttle_duration_sec=1.0)
+            self.get_logger().warning(f'{err} (rejected so far: {self.base.rejected})', throttle_duration_sec=1.0)
 
     def _tick(self) -> None:
         now_ns, t_s = self._now_s()
+        overridden = self.base.overridden
         state = self.base.step(t_s)
+        if self.base.overridden != overridden:
+            self._log_override(state.pose)
         (x, y, theta), (vx, vy, wz) = state.reported_pose, state.reported_twist_base
         msg = se3_twist_to_odometry(_planar(x, y, theta), (vx, vy, 0.0, 0.0, 0.0, wz), self.frame_id,
                                     self.child_frame_id, now_ns)
@@ -100,6 +110,18 @@ class BaseMockNode(Node):
             cov[0] = cov[7] = lin ** 2
             cov[35] = ang ** 2
         self.pub.publish(msg)
+
+    def _log_override(self, pose: np.ndarray) -> None:
+        at = f'({pose[0]:.3f} m, {pose[1]:.3f} m, {pose[2]:.3f} rad)'
+        if self.base.overridden:
+            self.get_logger().info(f'/base/cmd_vel overrides the {self.base.mode} mode at {at}: following it '
+                                   f'(override {self.base.overrides})')
+        elif self.base.mode == 'circle':
+            self.get_logger().info(f'no /base/cmd_vel for {self.base.cmd_timeout_s:g} s, at rest at {at}: the circle '
+                                   f'resumes from its paused phase, re-anchored here, ramped over '
+                                   f'{self.base.resume_ramp_s:.2f} s')
+        else:
+            self.get_logger().info(f'no /base/cmd_vel for {self.base.cmd_timeout_s:g} s: the base holds still at {at}')
 
 
 def main(args=None) -> int:
