@@ -70,6 +70,7 @@ def test_vm_plot_writes_the_hold_into_metrics_and_the_figure(exp2_run, tmp_path)
     assert plots.main([str(exp2_run), '--out', str(tmp_path), '--scenario', str(EXP2)]) == 0
     m = json.loads((tmp_path / 'metrics.json').read_text())
     assert m['hold']['deviation_from_reference_max_m'] < 1e-4
+    assert m['grasp_position_max_m'] < 1e-4 and m['grasp_samples'] == 5500     # fixed bases: every step scored
     assert any(line.startswith('hold (6.') and 'tool distance 275.00 mm' in line for line in plots.summary(m)), \
         plots.summary(m)
     assert (tmp_path / 'hold.png').read_bytes()[:4] == b'\x89PNG'

@@ -28,10 +28,15 @@ def test_figures_and_metrics_from_a_sim_run(sim_run, tmp_path):
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000, name
     m = json.loads((out / 'metrics.json').read_text())
     sim_m = json.loads((sim_run / 'metrics.json').read_text())
-    # the plot metrics are recomputed from the trajectories alone and agree with vm-sim's
-    assert m['task_rms_m'] == pytest.approx(sim_m['task_rms_m'], rel=1e-3)
-    assert m['task_max_m'] == pytest.approx(sim_m['task_max_m'], rel=1e-3)
-    assert m['closure_max_m'] == pytest.approx(sim_m['closure_max_m'], rel=1e-3)
+    # the plot metrics are recomputed from the trajectories alone and agree with vm-sim's (its every step a tick)
+    assert m['task_rms_at_ticks_m'] == pytest.approx(sim_m['task_rms_m'], rel=1e-3)
+    assert m['task_max_at_ticks_m'] == pytest.approx(sim_m['task_max_m'], rel=1e-3)
+    assert m['closure_max_at_ticks_m'] == pytest.approx(sim_m['closure_max_m'], rel=1e-3)
+    assert m['task_samples_at_ticks'] == 1000                  # 3 s at 500 Hz, after the 1 s settle
+    # a vm-sim run records no odometry: with arm 2 on the mobile base the grasp is not scored, and says so
+    assert 'no /base/odom' in m['grasp_not_scored'] and 'grasp_position_rms_m' not in m
+    assert plots.summary(m)[0].startswith('grasp error at every joint state: not scored: ')
+    assert not any(key in m for key in ('task_rms_m', 'task_max_m', 'closure_max_m', 'closure_max_rad'))
 
 
 def test_without_scenario_no_snapshots(sim_run, tmp_path):

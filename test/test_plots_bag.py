@@ -64,6 +64,9 @@ def test_run_from_bag_decodes_every_series(bag):
     run = run_from_bag(bag)
     assert run.scenario_path == str(EXP2)
     assert len(run.mechanism_reference) == 500 and run.mechanism_reference.names == ['x', 'y', 'z']
+    # header stamps beside the log times (the same here), relative to the bag's start
+    np.testing.assert_allclose(run.joints['arm1'].stamps, run.joints['arm1'].t, atol=1e-9)
+    np.testing.assert_allclose(run.closure_actual.stamps, np.arange(500) * 0.01, atol=1e-9)
     assert run.joints['arm1'].names == LWR and run.joints['arm2'].values.shape == (500, 7)
     assert run.topic_rates_hz[topic_name('joint_states', 'arm1')] == pytest.approx(100.0, rel=1e-6)
     # measured 0.01 rad/s, commanded 0: the perturbation seen on arm 2
@@ -75,8 +78,14 @@ def test_vm_plot_on_a_bag_writes_figures_and_recomputed_metrics(bag, tmp_path):
     for name in ('base_motion.png', 'task.png', 'hold.png', 'snapshots.png'):   # snapshots: scenario from the bag
         assert (tmp_path / name).read_bytes()[:4] == b'\x89PNG'
     m = json.loads((tmp_path / 'metrics.json').read_text())
-    assert m['task_rms_m'] == pytest.approx(TASK_OFFSET, rel=1e-6)
-    assert m['closure_max_m'] == pytest.approx(0.0005, rel=1e-6)
+    assert m['task_rms_at_ticks_m'] == pytest.approx(TASK_OFFSET, rel=1e-6)
+    assert m['closure_max_at_ticks_m'] == pytest.approx(0.0005, rel=1e-6)
+    assert m['task_samples_at_ticks'] == 400                   # 5 s at 100 Hz, after the 1 s settle
+    # and every joint state of arm 1 after the settle (from the first reference, t = 0), by header stamps
+    assert m['grasp_samples'] == 400 and m['grasp_scoring']['time_base'] == 'header stamps'
+    assert np.isfinite(m['grasp_position_rms_m']) and m['grasp_scoring']['base2_in_base1'] == 'fixed (scenario)'
+    assert plots.summary(m)[0].startswith('grasp error at every joint state (400 of arm 1, 1.0-5.0 s, '
+                                          'by header stamps): ')
     assert m['topic_counts'][topic_name('velocity_commands', 'arm2')] == 500
     assert m['stream_gaps']['arm1/joint_states'] == {'count': 0, 'longest_s': pytest.approx(0.01),
                                                      'over_s': pytest.approx(0.03)}

@@ -7,7 +7,10 @@ directory. Figures (reference solid, response dashed, error below, as in the pap
 * ``task.png``         -- Fig. 3/6/7: virtual-mechanism task reference vs response, with error;
 * ``hold.png``         -- Fig. 9: z of the task, the velocity perturbations, the external force;
 * ``snapshots.png``    -- Fig. 4: both robots at 6 instants (needs the scenario: --scenario);
-plus ``metrics.json`` computed from the run.
+plus ``metrics.json`` computed from the run: first the grasp error at every recorded joint state
+(``grasp_metrics``: forward kinematics of the joint states against the mechanism reference), then
+the controller's own errors, sampled at the ticks where it published its state (``*_at_ticks``:
+blind to a stall, when no tick runs).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from vm_control.errors import VmError  # noqa: E402
+from vm_control.grasp_metrics import grasp_metrics  # noqa: E402
 from vm_control.hold_metrics import hold_metrics, tool_distance  # noqa: E402
 from vm_control.run_data import RunData, Series  # noqa: E402
 
@@ -166,26 +170,29 @@ def _arm_base_pose(run: RunData, scenario, arm, t: float) -> np.ndarray:
     return arm.T_world_base
 
 
-def metrics(run: RunData, distance: Series | None = None) -> dict:
-    """Task and closure errors after a 1 s settle, the tool distance (``tool_distance``) over a hold,
-    the FRI link, rates of the recorded topics."""
+def metrics(run: RunData, distance: Series | None = None, scenario=None) -> dict:
+    """The grasp error at every joint state after a 1 s settle (``grasp_metrics``, needs the scenario),
+    the controller's task and closure errors at its state ticks, the tool distance (``tool_distance``)
+    over a hold, the FRI link, rates of the recorded topics."""
     out: dict = {'run': run.name}
+    out.update(grasp_metrics(run, scenario, SETTLE_S))
     if run.mechanism_reference is not None and run.mechanism_actual is not None:
         act = run.mechanism_actual
         ref = run.mechanism_reference.at(act.t)
         err = np.linalg.norm(act.values - ref, axis=1)
         settled = act.t >= act.t[0] + SETTLE_S
         e = err[settled] if settled.any() else err
-        out.update(task_rms_m=float(np.sqrt(np.mean(e ** 2))), task_max_m=float(e.max()))
+        out.update(task_rms_at_ticks_m=float(np.sqrt(np.mean(e ** 2))), task_max_at_ticks_m=float(e.max()),
+                   task_samples_at_ticks=int(e.size))
     if run.closure_reference is not None and run.closure_actual is not None:
         act = run.closure_actual
         ref = run.closure_reference.at(act.t)
-        out['closure_max_m'] = float(np.linalg.norm(act.values[:, :3] - ref[:, :3], axis=1).max())
+        out['closure_max_at_ticks_m'] = float(np.linalg.norm(act.values[:, :3] - ref[:, :3], axis=1).max())
     elif run.errors is not None:
-        out['closure_max_m'] = float(run.errors.values[:, 1].max())
+        out['closure_max_at_ticks_m'] = float(run.errors.values[:, 1].max())
     if run.errors is not None and run.errors.values.shape[1] >= 3:
-        out['closure_max_rad'] = float(run.errors.values[:, 2].max())
-        out['min_singular_value'] = float(run.errors.values[:, 3].min())
+        out['closure_max_at_ticks_rad'] = float(run.errors.values[:, 2].max())
+        out['min_singular_value_at_ticks'] = float(run.errors.values[:, 3].min())
     if run.errors is not None and run.errors.values.shape[1] >= 8:
         out['safety_stops'] = int(run.errors.values[:, 6].max())
         out['rejected_inputs'] = int(run.errors.values[:, 7].max())
@@ -221,14 +228,25 @@ def _number(text: str | None) -> float | None:
 
 
 def summary(m: dict) -> list[str]:
-    """A few lines a user reads at the end of a run: errors, FRI link, safety stops."""
+    """A few lines a user reads at the end of a run: errors (every joint state first), FRI link, safety stops."""
     lines = []
-    if 'task_rms_m' in m:
-        lines.append(f"task error: RMS {m['task_rms_m'] * 1e3:.3f} mm, max {m['task_max_m'] * 1e3:.3f} mm "
-                     f"(after {SETTLE_S:g} s)")
-    if 'closure_max_m' in m:
-        rad = f", {m['closure_max_rad']:.2e} rad" if 'closure_max_rad' in m else ''
-        lines.append(f"closure error: max {m['closure_max_m'] * 1e3:.3f} mm{rad}")
+    if 'grasp_position_rms_m' in m:
+        s = m['grasp_scoring']
+        lines.append(f"grasp error at every joint state ({m['grasp_samples']} of arm 1, {s['from_s']:.1f}-"
+                     f"{s['to_s']:.1f} s, by {s['time_base']}): position RMS {m['grasp_position_rms_m'] * 1e3:.3f} mm, "
+                     f"max {m['grasp_position_max_m'] * 1e3:.3f} mm (at {s['position_max_at_s']:.2f} s); "
+                     f"orientation RMS {m['grasp_orientation_rms_rad'] * 1e3:.3f} mrad, "
+                     f"max {m['grasp_orientation_max_rad'] * 1e3:.3f} mrad")
+    elif 'grasp_not_scored' in m:
+        lines.append(f"grasp error at every joint state: not scored: {m['grasp_not_scored']}")
+    if 'task_rms_at_ticks_m' in m:
+        ticks = f"{m['task_samples_at_ticks']} " if 'task_samples_at_ticks' in m else ''
+        lines.append(f"task error at the controller's {ticks}state ticks: RMS {m['task_rms_at_ticks_m'] * 1e3:.3f} mm, "
+                     f"max {m['task_max_at_ticks_m'] * 1e3:.3f} mm (after {SETTLE_S:g} s)")
+    if 'closure_max_at_ticks_m' in m:
+        rad = f", {m['closure_max_at_ticks_rad']:.2e} rad" if 'closure_max_at_ticks_rad' in m else ''
+        lines.append(f"closure error at the controller's state ticks: "
+                     f"max {m['closure_max_at_ticks_m'] * 1e3:.3f} mm{rad}")
     if 'hold' in m:
         h = m['hold']
         lines.append(f"hold ({h['end_s'] - h['start_s']:.1f} s): tool distance {h['tool_distance_mean_m'] * 1e3:.2f} mm "
@@ -266,7 +284,7 @@ def write_all(run: RunData, scenario, out: pathlib.Path) -> list[pathlib.Path]:
     written = [p for p in (figure_base_motion(run, out / 'base_motion.png'), figure_task(run, out / 'task.png'),
                            figure_hold(run, out / 'hold.png', distance),
                            figure_snapshots(run, scenario, out / 'snapshots.png')) if p is not None]
-    (out / 'metrics.json').write_text(json.dumps(metrics(run, distance), indent=2) + '\n')
+    (out / 'metrics.json').write_text(json.dumps(metrics(run, distance, scenario), indent=2) + '\n')
     return written + [out / 'metrics.json']
 
 

@@ -14,11 +14,16 @@ import numpy as np
 
 @dataclass
 class Series:
-    """Samples of one signal: times [s since the run's start] and values (N x k)."""
+    """Samples of one signal: times [s since the run's start] and values (N x k).
+
+    From a bag, ``t`` are the log (receive) times and ``stamps`` the messages' header stamps, which
+    say when the sender measured: receive times bunch up after a stall of the recorder or of DDS.
+    """
 
     t: np.ndarray
     values: np.ndarray
     names: list[str] = field(default_factory=list)
+    stamps: np.ndarray | None = None    # header stamps [s since the run's start], if the messages carry them
 
     def __len__(self) -> int:
         return int(self.t.shape[0])

@@ -1,4 +1,5 @@
-"""RunData from a bag: the suite's topics decoded into time series (times from the log times).
+"""RunData from a bag: the suite's topics decoded into time series (times from the log times; the
+header stamps beside, for the stamped topics).
 
 Arms are found by their ``/<arm>/joint_states`` topics and named by their namespace, in sorted
 order ``arm1``/``arm2`` being the defaults; a run recorded by ``vm-launch`` names its scenario
@@ -50,6 +51,11 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
     def times(topic: str) -> np.ndarray:
         return (np.array([t for t, _ in samples[topic]], dtype=np.int64) - start_ns) / 1e9
 
+    def stamps(topic: str) -> np.ndarray:
+        """Header stamps [s since the bag's start] (same clock as the log times on one machine)."""
+        return (np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in samples[topic]],
+                         dtype=np.int64) - start_ns) / 1e9
+
     for topic, items in samples.items():
         run.topic_counts[topic] = len(items)
         t = times(topic)
@@ -59,7 +65,7 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
         if not samples.get(topic):
             return None
         msgs = [m for _, m in samples[topic]]
-        return Series(times(topic), np.array([list(m.position) for m in msgs]), list(msgs[0].name))
+        return Series(times(topic), np.array([list(m.position) for m in msgs]), list(msgs[0].name), stamps(topic))
 
     run.mechanism_reference = joint_series(topic_name('mechanism_reference'))
     run.mechanism_actual = joint_series(topic_name('mechanism_actual'))
@@ -67,7 +73,7 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
         topic = topic_name(key)
         if samples.get(topic):
             setattr(run, key, Series(times(topic), np.array([_pose7(m.pose) for _, m in samples[topic]]),
-                                     ['x', 'y', 'z', 'qx', 'qy', 'qz', 'qw']))
+                                     ['x', 'y', 'z', 'qx', 'qy', 'qz', 'qw'], stamps(topic)))
     errors = topic_name('controller_errors')
     if samples.get(errors):
         width = min(len(m.data) for _, m in samples[errors])
@@ -76,7 +82,7 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
     if samples.get(odom):
         run.base_odom = Series(times(odom), np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
                                                        _yaw(m.pose.pose.orientation)] for _, m in samples[odom]]),
-                               ['x', 'y', 'theta'])
+                               ['x', 'y', 'theta'], stamps(odom))
     for topic in sorted(samples):
         match = _ARM_TOPIC.match(topic)
         if not match:
