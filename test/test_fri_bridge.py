@@ -498,7 +498,8 @@ def test_node_publishes_states_and_takes_commands(ros):
             np.testing.assert_array_equal(krc.exchange().cmd.jnt_pos, q_held)
         # a NaN command is rejected, counted, and the arm holds
         pub.publish(float64_array_to_msg(np.full(N, np.nan), check_finite=False))
-        wait_for(lambda: bridge.remote.rejected_commands == 1, what='rejected NaN command')
+        # commands are taken when the KRC's next measurement is answered
+        wait_for(lambda: krc.exchange() and bridge.remote.rejected_commands == 1, what='rejected NaN command')
         np.testing.assert_array_equal(krc.exchange().cmd.jnt_pos, q_held)
         # auto_command can be switched off at run time: the request goes to 0 (KRL: friStop)
         assert krc.exchange().krl.int_data[0] == 1

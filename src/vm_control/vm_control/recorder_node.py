@@ -5,17 +5,19 @@
     vm-record -o DIR --all                # every topic in the graph, also those that come later
 
 Subscriptions are raw (the CDR bytes go into the bag untouched) with the topic's reliability and
-durability and a deep history (1000). Table topics are subscribed at once; other topics, and
-table topics published with another QoS or type, are (re)subscribed when the graph poll (every
-``poll_period_s``) sees their publishers, with the QoS those offer (rosbag2's adaptation: reliable
-only if every publisher is, transient local only if every publisher is). A topic whose type has
-no Python module here (tf2_msgs without a full ROS 2 install) cannot be subscribed through rclpy:
-that is logged once per topic and recording goes on.
+durability and a deep history (1000), and polled (vm_msgs_py.polled): no executor callback per
+message; every ``drain_period_s`` (20 ms) the recorder takes everything waiting on every topic and
+writes it -- at the suite's ~2700 messages/s that is a third of the CPU of a callback each. Table
+topics are subscribed at once; other topics, and table topics published with another QoS or type,
+are (re)subscribed when the graph poll (every ``poll_period_s``) sees their publishers, with the
+QoS those offer (rosbag2's adaptation: reliable only if every publisher is, transient local only
+if every publisher is). A topic whose type has no Python module here (tf2_msgs without a full
+ROS 2 install) cannot be subscribed through rclpy: that is logged once per topic and recording
+goes on.
 
 Times: log_time = the middleware's receive timestamp, publish_time = the sender's source
-timestamp, both [ns since epoch] from the message info rclpy hands a two-argument callback
-(SingleThreadedExecutor, the default). With ``--executor events`` (rclpy's EventsExecutor, less
-CPU) callbacks get no message info, and both times are the receive time at the callback.
+timestamp, both [ns since epoch] from the message info of each take (whatever ``--executor`` runs
+the recorder's timers).
 
 Stopping: SIGINT or SIGTERM finish the bag (last chunk, summary, footer, metadata.yaml) and exit 0;
 after SIGKILL everything older than the flush interval (0.5 s) is still in the file. An
@@ -39,20 +41,21 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.subscription import Subscription
 from vm_msgs_py.env import ensure_localhost_discovery
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.node_runner import split_ros_args
+from vm_msgs_py.polled import PolledSubscription
 from vm_msgs_py.topics import DEFAULT_ARMS, QOS_KINDS, msg_class, resolve_topics
 
 from .bag import BagError, BagWriter
 
 RECORD_DEPTH = 1000  # subscription history: a backlog the recorder works off, not a loss
+DRAIN_PERIOD_S = 0.02  # [s] how often every subscription is worked off (1000 deep: 2 s at 500 Hz)
 
 
 @dataclass
 class _Sub:
-    subscription: Subscription
+    subscription: PolledSubscription
     msg_type: str
     reliability: ReliabilityPolicy
     durability: DurabilityPolicy
@@ -65,19 +68,17 @@ class Recorder(Node):
         bag: an open writer (the node registers topics at their first message).
         topics: names to record (None: the table's, for ``arms`` under ``ns``).
         record_all: record every topic in the graph (plus the table's, subscribed at once).
-        message_info: take receive/source timestamps from rclpy's message info (needs an
-            executor that passes it: SingleThreadedExecutor / MultiThreadedExecutor).
+        drain_period_s: [s] how often the subscriptions are worked off.
         status: called with a progress line every ``status_period_s`` (0: never).
     """
 
     def __init__(self, bag: BagWriter, *, topics: Optional[Iterable[str]] = None,
                  record_all: bool = False, arms: Sequence[str] = DEFAULT_ARMS, ns: str = '',
-                 include_hidden: bool = False, message_info: bool = True,
+                 include_hidden: bool = False, drain_period_s: float = DRAIN_PERIOD_S,
                  poll_period_s: float = 0.5, status_period_s: float = 2.0,
                  status: Callable[[str], None] = print, **node_kwargs: Any) -> None:
         super().__init__('recorder', **node_kwargs)
         self.bag = bag
-        self._message_info = message_info
         self._include_hidden = include_hidden
         self._status_out = status
         self._subs: dict[str, _Sub] = {}
@@ -95,6 +96,7 @@ class Recorder(Node):
         for name in upfront:
             kind = QOS_KINDS[table[name].qos_kind]
             self._subscribe(name, table[name].msg_type, kind.reliability, kind.durability)
+        self.create_timer(drain_period_s, self.drain)
         self.create_timer(poll_period_s, self._poll)
         if status_period_s > 0:
             self.create_timer(status_period_s, self._status)
@@ -114,8 +116,7 @@ class Recorder(Node):
         # one QoS event handler (incompatible QoS: a topic that would not be recorded), not rclpy's
         # default two: every handler is in every wait set of the single-threaded executor
         events = SubscriptionEventCallbacks(incompatible_qos=self._incompatible_qos(name), use_default_callbacks=False)
-        sub = self.create_subscription(cls, name, self._callback(name, msg_type), qos, raw=True,
-                                       event_callbacks=events)
+        sub = PolledSubscription(self, cls, name, qos, raw=True, event_callbacks=events)
         self._subs[name] = _Sub(sub, msg_type, reliability, durability)
         self.get_logger().info(f"Subscribed to topic '{name}' ({msg_type}, "
                                f'{reliability.short_key}, {durability.short_key})')
@@ -126,16 +127,16 @@ class Recorder(Node):
                                       f'(last policy: {status.last_policy_kind}); its messages are not recorded')
         return on_incompatible
 
-    def _callback(self, name: str, msg_type: str) -> Callable[..., None]:
-        if self._message_info:
-            def on_message(data: bytes, info: dict) -> None:
-                log_ns = info.get('received_timestamp') or time.time_ns()
-                self._record(name, msg_type, data, log_ns, info.get('source_timestamp') or log_ns)
-        else:
-            def on_message(data: bytes) -> None:  # type: ignore[misc]
-                now_ns = time.time_ns()
-                self._record(name, msg_type, data, now_ns, now_ns)
-        return on_message
+    def drain(self) -> int:
+        """Write every message waiting on every subscription; returns how many."""
+        return sum(self._drain_one(name, sub) for name, sub in list(self._subs.items()))
+
+    def _drain_one(self, name: str, sub: _Sub) -> int:
+        n = 0
+        while self.error is None and self._subs.get(name) is sub and (got := sub.subscription.take()) is not None:
+            self._record(name, sub.msg_type, got.msg, got.received_ns, got.source_ns)
+            n += 1
+        return n
 
     def _record(self, name: str, msg_type: str, data: bytes, log_ns: int, pub_ns: int) -> None:
         try:
@@ -154,7 +155,7 @@ class Recorder(Node):
                 self.bag.add_topic(name, msg_type, offered or [self._subs[name].subscription
                                                                .qos_profile])
             except VmMsgsError as exc:  # no .msg definition for the schema
-                self._drop(name)
+                self._drop(name, record_waiting=False)
                 self._refuse(name, f'cannot record {name}: {exc}')
                 return
         self.bag.write(name, data, log_ns, pub_ns)
@@ -171,7 +172,7 @@ class Recorder(Node):
             if not self._include_hidden and any(p.startswith('_') for p in name.split('/')):
                 continue
             sub = self._subs.get(name)
-            if sub is not None and sub.subscription.get_publisher_count() >= \
+            if sub is not None and sub.subscription.publisher_count() >= \
                     self.count_publishers(name):
                 continue  # every publisher matched
             pubs = self.get_publishers_info_by_topic(name)
@@ -208,10 +209,13 @@ class Recorder(Node):
             self._subscribe(name, sub.msg_type, reliability if weaker_rel else sub.reliability,
                             durability if weaker_dur else sub.durability)
 
-    def _drop(self, name: str) -> None:
-        sub = self._subs.pop(name, None)
+    def _drop(self, name: str, record_waiting: bool = True) -> None:
+        sub = self._subs.get(name)
         if sub is not None:
-            self.destroy_subscription(sub.subscription)
+            if record_waiting:
+                self._drain_one(name, sub)  # what it holds is recorded, not lost
+            del self._subs[name]
+            sub.subscription.destroy()
 
     def _refuse(self, name: str, text: str) -> None:
         self._refused.add(name)
@@ -283,8 +287,8 @@ def _parser() -> argparse.ArgumentParser:
                    '(default: %(default)s)')
     p.add_argument('--fsync', action='store_true', help='fsync at every flush')
     p.add_argument('--executor', choices=('single', 'events'), default='single',
-                   help='single: SingleThreadedExecutor, publish_time = sender timestamp; '
-                   'events: EventsExecutor, less CPU, publish_time = receive time')
+                   help="the executor of the recorder's timers (messages are taken by polling "
+                   'either way): single (SingleThreadedExecutor) or events (EventsExecutor)')
     p.add_argument('--poll-period', type=float, default=0.5, metavar='S',
                    help='[s] graph poll for new topics')
     p.add_argument('--status-period', type=float, default=2.0, metavar='S',
@@ -320,7 +324,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                    signal_handler_options=SignalHandlerOptions.NO)
         node = Recorder(bag, topics=args.topics, record_all=args.all, arms=args.arms,
                         ns=args.ns, include_hidden=args.include_hidden_topics,
-                        message_info=args.executor == 'single', poll_period_s=args.poll_period,
+                        poll_period_s=args.poll_period,
                         status_period_s=args.status_period,
                         status=lambda line: print(line, flush=True))
         if args.executor == 'events':

@@ -15,8 +15,10 @@ at once, no ROS); this node converts. Topics (relative names, so the namespace g
 * publishes ``fri_status`` (DiagnosticArray, one status, key/values: state, command_mode, fresh,
   quality, counters, ...) at ``status_rate_hz`` and at once when state/quality/request change;
 * subscribes ``velocity_controller/commands`` (Float64MultiArray, 7 values [rad/s], joint order
-  A1 A2 E1 A3 A4 A5 A6 by position); a bad one is rejected (logged at most once a second, counted
-  in fri_status ``rejected_commands``) and the arm holds.
+  A1 A2 E1 A3 A4 A5 A6 by position), taken by the FRI thread right before each answer (a polled
+  subscription, vm_msgs_py.polled: no executor wake-up per command, and a flood of commands
+  costs the answer one take of the newest); a bad one is rejected (logged at most once a second,
+  counted in fri_status ``rejected_commands``) and the arm holds.
 
 Whether the arm moves: fri_status ``command_mode`` is 'true' only while the KRC is in CMD (drives
 on) and the bridge integrates the commands; ``fresh`` is 'false' when the last measurement is
@@ -38,10 +40,12 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from vm_msgs_py.conversions import msg_to_float64_array
 from vm_msgs_py.node_runner import run_node
+from vm_msgs_py.polled import PolledSubscription
+from vm_msgs_py.serialized import SerializedTemplate
 from vm_msgs_py.params import declare
 from vm_msgs_py.realtime import realtime_rest_of_process
 from vm_msgs_py.errors import VmMsgsError
-from vm_msgs_py.topics import msg_class, qos_profile, topic_spec
+from vm_msgs_py.topics import msg_class, publisher_qos_profile, qos_profile, topic_spec
 
 from vm_fri_mock.bridge import (BridgeConfigError, BridgeError, CommandGuard, CompliancePolicy, Cycle, FriRemote,
                                 KrlHandshake, RemoteConfig, robot_limits)
@@ -108,14 +112,16 @@ class FriBridgeNode(Node):
         guard = self._checked(CommandGuard, *limits)
         policy = self._checked(CompliancePolicy, stiffness, n=LBR_MNJ, **compliance[1]) if compliance[0] else None
         self.msgs = _Messages(self)
+        name, cls, qos = _relative('velocity_commands')
+        self.commands = PolledSubscription(self, cls, name, qos)
         try:
             self.remote = self._checked(FriRemote, self._checked(RemoteConfig, **config), guard, policy,
-                                        on_cycle=self._on_cycle, clock_ns=lambda: self.get_clock().now().nanoseconds)
+                                        on_cycle=self._on_cycle, clock_ns=lambda: self.get_clock().now().nanoseconds,
+                                        take_commands=self._take_commands)
         except OSError as err:
+            self.commands.destroy()
             raise InvalidParameterValueException('port', config['port'],
                                                  f'cannot bind {config["bind_host"]}:{config["port"]}: {err}') from None
-        name, cls, qos = _relative('velocity_commands')
-        self.create_subscription(cls, name, self._on_command, qos)
         self.create_timer(1.0 / status_rate_hz, self._publish_status)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.remote.start()
@@ -139,10 +145,14 @@ class FriBridgeNode(Node):
         except BridgeConfigError as err:
             raise InvalidParameterValueException(err.name, err.value, err.reason) from None
 
-    def _on_command(self, msg) -> None:
+    def _take_commands(self) -> None:   # FRI thread, before each answer
+        while (got := self.commands.take()) is not None:
+            self._on_command(got.msg, time.monotonic_ns() - (time.time_ns() - got.received_ns))
+
+    def _on_command(self, msg, received_mono_ns: int | None = None) -> None:
         try:
             dq = msg_to_float64_array(msg, check_finite=False)
-            self.remote.submit_velocity(dq)          # counts and holds on a rejected command itself
+            self.remote.submit_velocity(dq, received_mono_ns)   # counts and holds on a rejected command itself
         except VmMsgsError as err:                   # a layout that does not fit its data
             self.remote.reject(err)
             self._warn_rejected(err)
@@ -172,6 +182,8 @@ class FriBridgeNode(Node):
     def destroy_node(self) -> None:
         if hasattr(self, 'remote'):
             self.remote.stop()   # the FRI thread publishes: stop it before the publishers go
+        if hasattr(self, 'commands'):
+            self.commands.destroy()
         super().destroy_node()
 
 
@@ -180,11 +192,15 @@ class _Messages:
 
     def __init__(self, node: FriBridgeNode) -> None:
         self.node = node
-        self.pubs = {key: node.create_publisher(cls, name, qos) for key, (name, cls, qos) in
-                     ((k, _relative(k)) for k in ('joint_states', 'external_joint_torques', 'external_wrench',
-                                                  'fri_status'))}
-        self.joints = msg_class('sensor_msgs/msg/JointState')(name=list(node.joint_names))
-        self.ext = msg_class('sensor_msgs/msg/JointState')(name=list(node.joint_names))
+        self.pubs = {key: node.create_publisher(cls, name, publisher_qos_profile(topic_spec(key).qos_kind))
+                     for key, (name, cls, _) in ((k, _relative(k)) for k in (
+                         'joint_states', 'external_joint_torques', 'external_wrench', 'fri_status'))}
+        JointState = msg_class('sensor_msgs/msg/JointState')
+        self.joints = JointState(name=list(node.joint_names))   # the first sample: no velocity yet
+        zeros = [0.0] * LBR_MNJ
+        self.joints_cdr = SerializedTemplate(JointState(name=list(node.joint_names), position=zeros, velocity=zeros,
+                                                        effort=zeros), ('position', 'velocity', 'effort'), stamp=True)
+        self.ext = JointState(name=list(node.joint_names))
         self.wrench = msg_class('geometry_msgs/msg/WrenchStamped')()
         self.wrench.header.frame_id = node.wrench_frame
         self.status_name = node.get_fully_qualified_name()
@@ -195,9 +211,17 @@ class _Messages:
         js, ext, w = self.joints, self.ext, self.wrench
         for msg in (js, ext, w):   # every message of one measurement carries its stamp
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-        js.position, js.effort = _doubles(data.msr_jnt_pos), _doubles(data.msr_jnt_trq)
-        js.velocity = _doubles(cycle.dq_msr) if cycle.dq_msr is not None else _doubles(_EMPTY)
-        self.pubs['joint_states'].publish(js)
+        if cycle.dq_msr is not None:   # the steady state: serialized once, refilled in place
+            cdr = self.joints_cdr
+            cdr.stamp(cycle.stamp_ns)
+            cdr.fill('position', data.msr_jnt_pos)
+            cdr.fill('velocity', cycle.dq_msr)
+            cdr.fill('effort', data.msr_jnt_trq)
+            self.pubs['joint_states'].publish(cdr.bytes())
+        else:
+            js.position, js.effort, js.velocity = \
+                _doubles(data.msr_jnt_pos), _doubles(data.msr_jnt_trq), _doubles(_EMPTY)
+            self.pubs['joint_states'].publish(js)
         self.count += 1
         if self.count < self.every:
             return

@@ -52,7 +52,9 @@ QOS_KINDS: dict[str, QosKind] = {
                       'subscriber kind connects (a ros2_control command subscriber requests '
                       'reliable); depth 1, so a subscriber that falls behind gets the newest '
                       'sample once instead of replaying a backlog of stale ones (the executor '
-                      'cost per tick stays bounded). A recorder asks for a deeper depth.'),
+                      'cost per tick stays bounded). A recorder asks for a deeper depth, and '
+                      'publishers keep 100 samples so that a reader that falls behind still '
+                      'gets every one repaired.'),
     'latched': QosKind(1, ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL,
                        'Keep-last 1, reliable, transient local: a late subscriber still gets '
                        'the last value (/tf_static, descriptions).'),
@@ -115,6 +117,9 @@ CONTROLLER_ERROR_FIELDS: tuple[tuple[str, str], ...] = (
     ('step_time', 's'),
     ('safety_stops', '1'),
     ('rejected_inputs', '1'),
+    ('trajectory_time', 's'),
+    ('bridged_ticks', '1'),
+    ('stale_states', '1'),
 )
 
 _ARM = 'FRI bridge (vm_fri_mock, one per arm)'
@@ -227,6 +232,16 @@ def qos_profile(kind: str, depth: Optional[int] = None) -> QoSProfile:
         raise UnknownQosError('QoS kind', kind, list(QOS_KINDS)) from None
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=k.depth if depth is None else depth,
                       reliability=k.reliability, durability=k.durability)
+
+
+# keep-last depth of a 'latest' publisher: a recorder whose receive thread falls behind for up to
+# 0.2 s at 500 Hz still gets every sample (reliable repair needs the sample in the writer's history)
+LATEST_PUBLISHER_DEPTH = 100
+
+
+def publisher_qos_profile(kind: str) -> QoSProfile:
+    """The QoSProfile a publisher of ``kind`` uses: the kind's, 'latest' with a deeper history."""
+    return qos_profile(kind, LATEST_PUBLISHER_DEPTH if kind == 'latest' else None)
 
 
 @lru_cache(maxsize=None)

@@ -10,7 +10,9 @@ node sets 0.2 ms; with the default 5 ms a busy Python thread delays most answers
 The only state shared with the outside is
 
 * the newest velocity command, one immutable ``(dq, stamp)`` tuple swapped by reference (atomic in
-  CPython) by :meth:`FriRemote.submit_velocity` / :meth:`FriRemote.hold`, read once per cycle;
+  CPython) by :meth:`FriRemote.submit_velocity` / :meth:`FriRemote.hold`, read once per cycle
+  (the ``take_commands`` hook, called in the FRI thread just before each answer, lets the owner
+  submit from there: the bridge node takes its ROS command subscription there, with no executor);
 * ``auto_command`` (a bool) and counters, each written by one thread only;
 
 so no lock sits on the answer path. Datagrams from anyone but ``krc_host`` (and ``krc_port`` if
@@ -232,6 +234,8 @@ class FriRemote:
         guard: integrates and clamps the velocity command (its n must be 7).
         compliance: stiffness policy; None commands ``config.jnt_stiffness`` always.
         on_cycle: called in the FRI thread after each answer is sent; exceptions are counted.
+        take_commands: called in the FRI thread before each answer is computed, to submit the
+            commands that arrived since the last one; exceptions are counted.
         clock_ns: stamp source for :class:`Cycle` [ns] (the node passes its ROS clock).
 
     Raises:
@@ -240,13 +244,15 @@ class FriRemote:
 
     def __init__(self, config: RemoteConfig, guard: CommandGuard, compliance: Optional[CompliancePolicy] = None,
                  on_cycle: Optional[Callable[[Cycle], None]] = None,
-                 clock_ns: Callable[[], int] = time.time_ns) -> None:
+                 clock_ns: Callable[[], int] = time.time_ns,
+                 take_commands: Optional[Callable[[], None]] = None) -> None:
         if guard.n != LBR_MNJ:
             raise BridgeConfigError('limits', guard.n, f'the guard must have {LBR_MNJ} joints')
         self.config = config
         self.guard = guard
         self.compliance = compliance
         self.on_cycle = on_cycle
+        self.take_commands = take_commands
         self.clock_ns = clock_ns
         self.auto_command = bool(config.auto_command)
         try:
@@ -388,6 +394,12 @@ class FriRemote:
                 self.last_error = f'malformed measurement from {addr[0]}:{addr[1]}: {err}'
                 continue
             self.measurements += 1
+            if self.take_commands is not None:
+                try:
+                    self.take_commands()
+                except Exception as err:   # noqa: BLE001 -- the KRC gets its answer whatever the hook does
+                    self.callback_errors += 1
+                    self.last_error = f'take_commands: {type(err).__name__}: {err}'
             mono_ns = time.monotonic_ns()
             cycle = self._answer(msr, mono_ns)
             try:
