@@ -31,6 +31,8 @@ class FakeArm(Node):
         self.state = 'CMD'
         self.publishing = True
         self.inject_nan = False
+        self.inject_q: dict[int, float] = {}   # joint index -> value published instead of the true one
+        self.stamp_offset_s = 0.0              # [s] added to the header stamps
         self.commands: list[tuple[float, np.ndarray]] = []     # (monotonic time, command)
         self.js_pub = self.create_publisher(JointState, topic_name('joint_states', namespace),
                                             qos_profile(topic_spec('joint_states').qos_kind))
@@ -61,7 +63,10 @@ class FakeArm(Node):
             return
         if self.inject_nan:
             q[2] = math.nan
-        msg = arrays_to_joint_state(self.names, q, stamp_ns=self.get_clock().now().nanoseconds, check_finite=False)
+        for i, value in self.inject_q.items():
+            q[i] = value
+        stamp_ns = self.get_clock().now().nanoseconds + int(self.stamp_offset_s * 1e9)
+        msg = arrays_to_joint_state(self.names, q, stamp_ns=stamp_ns, check_finite=False)
         self.js_pub.publish(msg)
         if self.ticks % 10 == 0:
             status = DiagnosticStatus(name='fri', values=[KeyValue(key='state', value=self.state)])

@@ -34,8 +34,8 @@ NODE_CLASSES = {'vm-fri-mock': 'vm_fri_mock.krc_mock_node:KrcMockNode',
                 'vm-fri-bridge': 'vm_fri_mock.fri_bridge_node:FriBridgeNode',
                 'vm-base-mock': 'vm_fri_mock.base_mock_node:BaseMockNode',
                 'vm-controller': 'vm_control.controller_node:ControllerNode'}
-# /vm_controller/errors: CONTROLLER_ERROR_FIELDS, then safety stops and rejected inputs
-TASK, CLOSURE_M, CLOSURE_RAD, SIGMA, DAMPING, STEP_S, STOPS, REJECTED = range(8)
+# /vm_controller/errors: CONTROLLER_ERROR_FIELDS
+TASK, CLOSURE_M, CLOSURE_RAD, SIGMA, DAMPING, STEP_S, STOPS, REJECTED, TRAJECTORY_S, BRIDGED, STALE = range(11)
 
 
 def free_udp_ports(n: int = 2) -> list[int]:

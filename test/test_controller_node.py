@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import pathlib
 import sys
@@ -158,6 +159,59 @@ def test_nan_in_a_joint_state_moves_nothing_and_recovers(rig_factory):
         assert np.all(np.isfinite(arm1.q)) and np.all(np.isfinite(arm2.q))
     arm1.inject_nan = False
     rig.wait(lambda: moving(arm2), 10.0, 'commands to resume after the NaN')
+
+
+@pytest.mark.parametrize('joint,value', [(0, 5.0), (0, 1e300), (3, -1e300), (6, 2.0 * math.pi)])
+def test_a_joint_state_outside_the_limits_moves_nothing_is_counted_and_recovers(rig_factory, joint, value):
+    rig = rig_factory(EXP1)
+    arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
+    rig.wait(lambda: moving(arm2), 20.0, 'arm 2 to be commanded')
+    arm1.inject_q = {joint: value}
+    rig.wait(lambda: rig.controller.rejected > 10, 5.0, 'rejected joint states')
+    time.sleep(0.2)
+    with arm1.lock, arm2.lock:
+        assert np.all(arm1.commands[-1][1] == 0.0) and np.all(arm2.commands[-1][1] == 0.0)
+        assert np.abs(arm1.commands[-1][1]).max() == 0.0
+    arm1.inject_q = {}
+    rig.wait(lambda: moving(arm2), 10.0, 'commands to resume')
+
+
+def test_a_joint_state_that_jumps_faster_than_the_joint_can_move_is_refused(rig_factory):
+    """0.3 rad between two samples 2 ms apart (150 rad/s), inside the limits: refused, both arms held, and
+    no command afterwards is faster than before (taken as true, it drives joint 2 at full speed)."""
+    rig = rig_factory(EXP1)
+    arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
+    rig.wait(lambda: moving(arm2), 20.0, 'arm 2 to be commanded')
+    time.sleep(0.3)
+    with arm1.lock, arm2.lock:
+        q = arm1.q.copy()
+        t_jump = time.monotonic()
+        peak = max(np.abs(c).max() for arm in (arm1, arm2) for _, c in arm.commands[-100:])
+    arm1.inject_q = {1: float(q[1] + 0.3)}
+    rig.wait(lambda: rig.controller.rejected > 0, 5.0, 'a rejected joint state')
+    arm1.inject_q = {}
+    time.sleep(0.3)
+    with arm1.lock, arm2.lock:
+        after = [c for arm in (arm1, arm2) for t, c in arm.commands if t > t_jump]
+    assert any(np.all(c == 0.0) for c in after), 'both arms were not held'
+    assert max(np.abs(c).max() for c in after) <= 1.5 * peak + 1e-6
+    rig.wait(lambda: moving(arm2), 10.0, 'commands to resume')
+
+
+@pytest.mark.parametrize('offset_s', [-10.0, 3600.0])
+def test_a_state_stamped_long_ago_or_in_the_future_is_not_fresh(rig_factory, offset_s):
+    rig = rig_factory(EXP1)
+    arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
+    rig.wait(lambda: moving(arm2), 20.0, 'arm 2 to be commanded')
+    stops = rig.controller.supervisor.stops
+    arm1.stamp_offset_s = offset_s
+    rig.wait(lambda: rig.controller.supervisor.stops > stops, 5.0, 'a safety stop')
+    time.sleep(0.2)
+    with arm1.lock, arm2.lock:
+        assert np.all(arm1.commands[-1][1] == 0.0) and np.all(arm2.commands[-1][1] == 0.0)
+    assert rig.controller.stale_states > 10 and 'state lost' in rig.controller.last_reason
+    arm1.stamp_offset_s = 0.0
+    rig.wait(lambda: moving(arm2), 10.0, 'commands to resume')
 
 
 def test_no_command_moves_before_both_arms_report(rig_factory):

@@ -179,7 +179,7 @@ def test_replayed_inputs_drive_a_fresh_controller(launched, ros_context, spin_no
     probe = Probe(ros_context, joints=(), status=())
     spin_nodes(probe, executor='events')
     controller_cmd = [launch_spec.resolve_executable('vm_control', 'vm-controller'), '--ros-args',
-                      '-p', f'scenario_file:={SCENARIOS[SCENARIO]}']
+                      '-p', f'scenario_file:={SCENARIOS[SCENARIO]}', '-p', 'use_sim_time:=true']   # the bag's time
     log = open(tmp_path / 'vm_controller.log', 'w')
     ctrl = subprocess.Popen(controller_cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     play = None
@@ -189,7 +189,7 @@ def test_replayed_inputs_drive_a_fresh_controller(launched, ros_context, spin_no
         assert not probe.moving('arm1', 0.0) and not probe.moving('arm2', 0.0), 'it moved without inputs'
         t_play = time.monotonic()
         play = subprocess.Popen([str(BIN / 'vm-play'), str(bag), '--topics', *REPLAY_TOPICS, '--start', '2',
-                                 '--status-period', '0'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                                 '--clock', '500', '--status-period', '0'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         wait_for(lambda: probe.moving('arm1', 1e-3) and probe.moving('arm2', 1e-3), 30.0,
                  description='the fresh controller to command both arms from the replayed states')
         wait_for(lambda: probe.errors, 10.0, description='its error rows')
@@ -217,7 +217,7 @@ def test_replayed_inputs_drive_a_fresh_controller(launched, ros_context, spin_no
 
 
 def test_vm_plot_makes_the_figures_and_metrics(launched, tmp_path):
-    bag, _ = launched
+    bag, launch_out = launched
     out = tmp_path / 'plots'
     done = subprocess.run([str(BIN / 'vm-plot'), str(bag), '--out', str(out)], stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, text=True, timeout=120)
@@ -225,21 +225,27 @@ def test_vm_plot_makes_the_figures_and_metrics(launched, tmp_path):
     for name in ('base_motion.png', 'task.png', 'hold.png', 'snapshots.png'):
         assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
     metrics = json.loads((out / 'metrics.json').read_text())
-    print(f'\n[vm-plot] task RMS {metrics["task_rms_m"] * 1e3:.3f} mm, max {metrics["task_max_m"] * 1e3:.3f} mm, '
-          f'closure max {metrics["closure_max_m"] * 1e3:.3f} mm / {metrics["closure_max_rad"]:.3g} rad, '
+    print(f'\n[vm-plot] grasp at every joint state: RMS {metrics["grasp_position_rms_m"] * 1e3:.3f} mm, '
+          f'max {metrics["grasp_position_max_m"] * 1e3:.3f} mm, {metrics["grasp_orientation_max_rad"]:.3g} rad '
+          f'({metrics["grasp_samples"]} samples); at the ticks: task RMS {metrics["task_rms_at_ticks_m"] * 1e3:.3f} mm, '
+          f'closure max {metrics["closure_max_at_ticks_m"] * 1e3:.3f} mm; '
           f'safety stops {metrics["safety_stops"]}, rejected {metrics["rejected_inputs"]}, '
-          f'sigma_min {metrics["min_singular_value"]:.3f}')
-    for key in ('task_rms_m', 'task_max_m', 'closure_max_m', 'closure_max_rad'):
+          f'sigma_min {metrics["min_singular_value_at_ticks"]:.3f}')
+    assert metrics['grasp_samples'] > 0.5 * metrics['topic_counts'][topic_name('joint_states', 'arm1')]
+    for key in ('grasp_position_rms_m', 'grasp_position_max_m', 'grasp_orientation_max_rad',
+                'task_rms_at_ticks_m', 'task_max_at_ticks_m', 'closure_max_at_ticks_m', 'closure_max_at_ticks_rad'):
         assert np.isfinite(metrics[key]) and metrics[key] >= 0.0, key
     assert metrics['topic_counts'][topic_name('joint_states', 'arm1')] > 0
-    assert metrics['rejected_inputs'] == 0
+    assert metrics['rejected_inputs'] == 0, [line for line in launch_out.splitlines()
+                                             if 'rejected' in line or 'not taken' in line]
 
 
 def test_the_launch_ends_with_a_summary_of_errors_rates_and_cpu(launched):
     _, out = launched
     log = [line[len('[vm-launch] '):] for line in out.splitlines() if line.startswith('[vm-launch] ')]
     summary = log[log.index(next(line for line in log if line.startswith('summary of '))):]
-    for start in ('  task error: RMS ', '  closure error: max ', '  FRI arm1: ', '  FRI arm2: ', '  safety stops: ',
+    for start in ('  grasp error at every joint state (', "  task error at the controller's ",
+                  "  closure error at the controller's state ticks: max ", '  FRI arm1: ', '  FRI arm2: ', '  safety stops: ',
                   '  rates in the bag: ', 'bag: ', 'plots: '):
         assert any(line.startswith(start) for line in summary), (start, summary)
     rates = next(line for line in summary if line.startswith('  rates in the bag: '))

@@ -2,7 +2,10 @@
 1's suite at its full rates: 2 ms FRI cycle, 500 Hz controller; the person's push left out), watched and
 disturbed from a probe node in this process.
 
-* one bridge dies (SIGKILL) -> the controller commands zero to both arms within 3 cycles of noticing;
+* one bridge pauses (SIGSTOP) for 20 ms -> the controller bridges the gap: no safety stop, the closure
+  error stays below 1 mm;
+* one bridge dies (SIGKILL) -> the controller commands zero to both arms within 3 cycles of knowing the
+  loss (its state older than the loss threshold, 50 ms);
 * the controller dies (SIGKILL) -> both bridges hold position within their watchdog timeout
   (command_timeout_s, 50 ms) plus slack: the mock's arms stop moving;
 * NaN joint states injected on /arm1/joint_states (among the bridge's good ones) -> each one taken holds
@@ -22,6 +25,7 @@ speed, which on a loaded machine can take a while (the controller's 3-cycle stal
 from __future__ import annotations
 
 import math
+import os
 import signal
 import time
 
@@ -30,8 +34,8 @@ import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from integration_support import (REJECTED, STOPS, Probe, SuiteProcesses, free_udp_ports, load_spec, outside, port_sets,
-                                 stall_windows)
+from integration_support import (BRIDGED, CLOSURE_M, REJECTED, STOPS, Probe, SuiteProcesses, free_udp_ports,
+                                 load_spec, outside, port_sets, stall_windows)
 from node_fixtures import wait_for
 from vm_msgs_py.conversions import arrays_to_joint_state
 from vm_msgs_py.topics import qos_profile, topic_name
@@ -39,7 +43,10 @@ from vm_msgs_py.topics import qos_profile, topic_name
 SCENARIO = 'exp1_dual_lwr_wool'
 SAFETY_SETS = ["fri_mock.faults_file:=''"]      # no push: the arms move only as commanded
 STALE_CYCLES = 3          # the controller's default stale_cycles
+LOSS_CYCLES = 25          # the controller's default loss_after_s (50 ms) in its 2 ms cycles
 DELIVERY_CYCLES = 3       # allowance: commands published before the stop still under way to the bridge
+PAUSE_S = 0.02            # [s] a bridge paused this long is a gap to bridge, not a loss
+PAUSE_CLOSURE_M = 1e-3    # [m] what such a pause may cost the closure at most
 WATCHDOG_S = 0.05         # [s] the bridges' command_timeout_s
 STILL_RAD = 1e-4          # [rad] an arm that moves less than this over 0.5 s is held
 RESUME_RAMP_S = 0.5       # [s] the controller's default resume_ramp_s
@@ -124,14 +131,45 @@ def test_losing_a_bridge_zeroes_both_arms_within_three_cycles(suite):
         assert not moving[first_zero], f'{arm}: no zero command after the loss'
         report[arm] = first_zero
         assert not moving[first_zero:].any(), f'{arm}: a command moved again after the stop'
-        assert first_zero <= STALE_CYCLES + DELIVERY_CYCLES, \
-            f'{arm}: {first_zero} moving commands after the last arm-1 state (stale after {STALE_CYCLES} cycles)'
+        assert first_zero <= LOSS_CYCLES + STALE_CYCLES + DELIVERY_CYCLES, \
+            f'{arm}: {first_zero} moving commands after the last arm-1 state (lost after {LOSS_CYCLES} cycles)'
     print(f'\n[bridge lost] moving commands after the last arm-1 state: {report} '
-          f'(stale after {STALE_CYCLES} cycles, + {DELIVERY_CYCLES} allowed for delivery); '
+          f'(lost after {LOSS_CYCLES} cycles, stopped within {STALE_CYCLES}, + {DELIVERY_CYCLES} for delivery); '
           f'arm 2 moved {motion_after(probe, "arm2", t_last + 0.3) * 1e3:.4f} mrad, '
           f'arm 1 {motion_after(probe, "arm1", t_last + 0.3) * 1e3:.4f} mrad in 0.5 s from 0.3 s after')
     assert motion_after(probe, 'arm2', t_last + 0.3) < STILL_RAD
     assert procs.running('vm_controller') and procs.running('arm2/fri_bridge')
+
+
+def test_a_bridge_paused_for_20_ms_is_bridged_without_a_stop(suite):
+    procs, probe = suite
+    pid = procs.procs['arm1/fri_bridge'].pid
+    wait_for(lambda: len(probe.errors) > 0, 10.0, description='an errors row')
+    stops_before, bridged_before = int(probe.errors[-1][1][STOPS]), int(probe.errors[-1][1][BRIDGED])
+    for _ in range(5):                 # the stimulus must be a 20 ms pause: a busy machine may stretch the sleep
+        t_pause = time.monotonic()
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(PAUSE_S)
+        os.kill(pid, signal.SIGCONT)
+        paused_s = time.monotonic() - t_pause
+        if paused_s < 1.5 * PAUSE_S:
+            break
+        time.sleep(1.0)
+        stops_before, bridged_before = int(probe.errors[-1][1][STOPS]), int(probe.errors[-1][1][BRIDGED])
+    assert paused_s < 1.5 * PAUSE_S, f'could not pause the bridge for {PAUSE_S} s only (took {paused_s:.3f} s)'
+    wait_for(lambda: probe.errors[-1][0] > t_pause + 1.0, 10.0, description='1 s of errors rows after the pause')
+    rows = np.array([row for t, row in probe.errors if t >= t_pause - 0.1])
+    closure_max = float(rows[:, CLOSURE_M].max())
+    t_js, _ = probe.series('joints', 'arm1', since=t_pause - 0.1)
+    gap_s = float(np.diff(t_js).max())
+    print(f'\n[bridge paused {paused_s * 1e3:.0f} ms, arm-1 states {gap_s * 1e3:.0f} ms apart at the probe] '
+          f'closure max {closure_max * 1e3:.3f} mm over the next 1 s, '
+          f'safety stops {int(rows[-1, STOPS]) - stops_before}, '
+          f'bridged ticks {int(rows[-1, BRIDGED]) - bridged_before}')
+    assert int(rows[-1, STOPS]) == stops_before, 'a 20 ms pause of a bridge stopped the arms: ' + '; '.join(
+        line for line in procs.log('vm_controller').splitlines() if 'safety stop' in line)
+    assert int(rows[-1, BRIDGED]) > bridged_before, 'the gap was not bridged'
+    assert closure_max < PAUSE_CLOSURE_M
 
 
 def test_losing_the_controller_holds_both_arms_within_the_watchdog_timeout(suite):

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from vm_description.ramps import quintic
 
 from vm_control.supervisor import SafetySupervisor
-from vm_description.ramps import quintic
 
 PERIOD = 0.002
 
@@ -47,21 +47,40 @@ def test_unknown_command_mode_is_not_command_mode():
     assert sup2.tick(0.0).run
 
 
-def test_stale_after_three_cycles_by_ticks_and_time():
-    sup = make(resume_ramp_s=0.0)
+def test_a_short_gap_is_bridged_and_a_long_one_is_a_loss_by_ticks_and_time():
+    sup = make(resume_ramp_s=0.0, loss_after_s=0.05)
     feed(sup, 0.0)
     assert sup.tick(0.0).run
-    sup.arrived('arm1', 0.0)
-    # arm2 silent: ticks 1, 2 still fresh; at tick 3 with > 3 periods elapsed it is stale
+    # arm2 silent: ticks 1, 2 on time; from 3 periods on its state is late and the gap bridged
     t = 0.0
     for k in range(1, 3):
         t = k * PERIOD
         sup.arrived('arm1', t)
-        assert sup.tick(t).run
-    t = 3.5 * PERIOD
+        d = sup.tick(t)
+        assert d.run and d.bridged == ()
+    for k in range(4, 26):
+        t = k * PERIOD
+        sup.arrived('arm1', t)
+        d = sup.tick(t)
+        assert d.run and d.bridged == ('arm2',), k
+    assert sup.bridged_ticks == 22 and sup.stops == 0
+    t = 0.0525                        # 25 ticks and more than 50 ms: lost, both arms stop
     sup.arrived('arm1', t)
     d = sup.tick(t)
-    assert not d.run and d.changed and 'arm2: state stale' in d.reason and sup.stops == 1
+    assert not d.run and d.changed and 'arm2: state lost' in d.reason and sup.stops == 1
+    feed(sup, 0.054)                  # back: no longer late
+    d = sup.tick(0.054)
+    assert d.run and d.bridged == ()
+
+
+def test_loss_needs_the_ticks_too():
+    """50 ms of wall time but only a few ticks (a stalled controller): not a loss."""
+    sup = make(resume_ramp_s=0.0, loss_after_s=0.05)
+    feed(sup, 0.0)
+    assert sup.tick(0.0).run
+    sup.arrived('arm1', 0.08)
+    d = sup.tick(0.08)
+    assert d.run and d.bridged == ('arm2',)
 
 
 def test_a_burst_of_catch_up_ticks_is_not_a_loss():
@@ -150,4 +169,4 @@ def test_odometry_source_has_its_own_timeout():
         sup.tick(t)
     t = 0.11
     feed(sup, t)
-    assert 'base: state stale' in sup.tick(t).reason
+    assert 'base: state lost' in sup.tick(t).reason

@@ -56,7 +56,9 @@ launch:
                q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]}
         arm2: {robot: lwr4, remote_port: 49939, base: {xyz: [1.5, 0.0, 0.6], rpy: [0.0, 0.0, 3.14159265358979]},
                q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]}
-        quality: {bad_miss_rate: 0.5}     # tolerate scheduling stalls of this shared 2-core machine
+        # tolerate scheduling stalls of this shared 2-core machine: a 20 ms gap in the answers (10 of the
+        # 100-cycle window) keeps the link OK, so the controller bridges it instead of stopping both arms
+        quality: {ok_miss_rate: 0.15, bad_miss_rate: 0.5}
         realtime_priority: 60             # SCHED_FIFO for the KRC cycle (ignored, with a warning, without root)
         faults_file: $(config)/params/exp2_faults.yaml
         coupling: {mode: compression, stiffness_n_m: 2000.0, damping_n_s_m: 50.0, rest_length_m: 0.28}   # 7 objects x 0.04 m

@@ -47,18 +47,6 @@ controller:
 # The node suite (vm-launch; schema in vm_control/launch_spec.py). Paths are relative to this file.
 launch:
   nodes:
-    - name: fri_mock                      # KRC mock for both arms (the PA10 speaks FRI here: simulation only)
-      package: vm_fri_mock
-      executable: vm-fri-mock
-      parameters:
-        arms: [arm1, arm2]
-        cycle_s: 0.002                    # [s] FRI cycle (friOpen(2))
-        arm1: {robot: lwr4, remote_port: 49938, base: {xyz: [0.0, 0.0, 0.6]},
-               q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]}
-        arm2: {robot: pa10, remote_port: 49939, base: {xyz: [1.5, 0.0, 0.6], rpy: [0.0, 0.0, 3.14159265358979]},
-               q_init: [0.0054, 0.2713, -0.0062, 1.8487, -0.0011, -0.5492, 0.0026]}
-        quality: {bad_miss_rate: 0.5}     # tolerate scheduling stalls of this shared 2-core machine
-        realtime_priority: 60             # SCHED_FIFO for the KRC cycle (ignored, with a warning, without root)
     # Both arms at the KRC's highest joint stiffness (5000 Nm/rad): the paper's simulation is kinematic
     # (ideal tracking) and the PA10 a position-servoed arm, so the stiffest impedance is the closer model.
     # Measured against the mock's arm model at 1000 Nm/rad instead: twice the closure error in steady
@@ -89,3 +77,20 @@ launch:
       executable: vm-controller
       parameters: {scenario_file: $(scenario)}
       required: true
+    # The KRC mock starts last: its measurements begin when the bridges and the recorder have started,
+    # so the bag holds every joint state a bridge publishes (started first, the recorder matched arm 2's
+    # bridge 2.3 s into the run and missed 1125 states).
+    - name: fri_mock                      # KRC mock for both arms (the PA10 speaks FRI here: simulation only)
+      package: vm_fri_mock
+      executable: vm-fri-mock
+      parameters:
+        arms: [arm1, arm2]
+        cycle_s: 0.002                    # [s] FRI cycle (friOpen(2))
+        arm1: {robot: lwr4, remote_port: 49938, base: {xyz: [0.0, 0.0, 0.6]},
+               q_init: [0.0139, -0.4441, -0.0186, 1.5827, -0.0066, 0.4559, 0.0139]}
+        arm2: {robot: pa10, remote_port: 49939, base: {xyz: [1.5, 0.0, 0.6], rpy: [0.0, 0.0, 3.14159265358979]},
+               q_init: [0.0054, 0.2713, -0.0062, 1.8487, -0.0011, -0.5492, 0.0026]}
+        # tolerate scheduling stalls of this shared 2-core machine: a 20 ms gap in the answers (10 of the
+        # 100-cycle window) keeps the link OK, so the controller bridges it instead of stopping both arms
+        quality: {ok_miss_rate: 0.15, bad_miss_rate: 0.5}
+        realtime_priority: 60             # SCHED_FIFO for the KRC cycle (ignored, with a warning, without root)

@@ -1,37 +1,54 @@
 """``vm-controller``: node ``vm_controller`` -- the virtual-mechanism controller on ROS 2 topics.
 
-Subscribes both arms' ``joint_states`` and ``fri_status`` and, when arm 2 rides on a base,
-``/base/odom``; runs ``VmController.step`` on a timer (default 500 Hz); publishes both arms'
-``velocity_controller/commands`` and, every ``state_divider`` ticks, its own state (mechanism
+Each tick (a 500 Hz wall-clock timer, also under use_sim_time) takes both arms' ``joint_states``
+from polled subscriptions (vm_msgs_py.polled: no executor callback per state). Every state waiting
+is checked -- finite, inside the robot's limits, no jump faster than the joint can move
+(vm_control.state_check): a bad one is counted in ``rejected_inputs`` and holds both arms; one
+stamped more than ``loss_after_s`` ago or from the future is not fresh (``stale_states``) -- and
+the newest good one is the arm's state. A tick without a new state runs from the state predicted
+by what it commanded: a gap shorter than ``loss_after_s`` is bridged (SafetySupervisor). The node
+also subscribes ``fri_status`` and, when arm 2 rides on a base, ``/base/odom``; runs
+``VmController.step``; publishes both arms' ``velocity_controller/commands`` (pre-serialized,
+vm_msgs_py.serialized) and, every ``state_divider`` ticks, its own state (mechanism
 reference/actual, closure reference/actual, errors). The scenario file gives robots, grasps,
 mechanism, trajectory and controller settings; parameters override the controller settings.
-The ``SafetySupervisor`` decides when commands may move the arms.
+The ``SafetySupervisor`` decides when commands may move the arms; while it holds them and arm 2
+rides on a base, the controller also holds the base (a zero ``/base/cmd_vel``, at every hold that
+starts and every ``state_divider`` ticks after).
 """
 
 from __future__ import annotations
 
-import array
 import sys
 import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from vm_control.controller_setup import ControllerSetup, declare_and_build
 from vm_control.errors import VmError
+from vm_control.state_check import JointStateCheck
 from vm_control.supervisor import SafetySupervisor
 from vm_msgs_py.conversions import (arrays_to_joint_state, float64_array_to_msg, joint_state_to_arrays,
                                     matrix_to_pose_stamped, odometry_to_matrix_twist)
 from vm_msgs_py.node_runner import run_node
+from vm_msgs_py.polled import PolledSubscription
+from vm_msgs_py.serialized import SerializedTemplate
 from vm_msgs_py.realtime import make_thread_realtime, realtime_rest_of_process
 from vm_msgs_py.errors import VmMsgsError
-from vm_msgs_py.topics import qos_profile, topic_name, topic_spec
+from vm_msgs_py.topics import publisher_qos_profile, qos_profile, topic_name, topic_spec
 
 _COMMAND_STATES = {'CMD', 'COMMAND', 'FRI_STATE_CMD', '2'}
+_POOR_QUALITY = {'BAD', 'UNACCEPTABLE'}
+# joint states kept between two ticks: every one is checked (a NaN is never overwritten unseen),
+# the newest good one is used; 2 ms ticks see 1, a stalled tick a short backlog
+STATE_DEPTH = 10
 
 
 class ControllerNode(Node):
@@ -42,9 +59,13 @@ class ControllerNode(Node):
         self.controller = s.controller
         self.period_s = 1.0 / s.rate_hz
         self.supervisor = SafetySupervisor(self.period_s, s.stale_cycles, s.resume_ramp_s, s.require_command_mode,
-                                           closure_ramp_s=s.closure_ramp_s)
-        self.q = {}
-        self.rejected = 0
+                                           closure_ramp_s=s.closure_ramp_s, loss_after_s=s.loss_after_s)
+        self.q = {}                   # the newest measured state of each arm [rad]
+        self.q_pred = {}              # ... advanced by the commands sent since it arrived [rad]
+        self.fresh: set[str] = set()  # arms whose state arrived since the last tick
+        self.dq_sent = {}             # the last command of each arm [rad/s]
+        self.rejected = 0             # joint states / odometry refused: malformed, non-finite, implausible
+        self.stale_states = 0         # joint states not taken as fresh: stamped too long ago or in the future
         self.started = False
         self.tau_s = 0.0              # trajectory time: advances only while commands run
         self.last_tick_s: float | None = None
@@ -54,30 +75,39 @@ class ControllerNode(Node):
         self.step_s = 0.0
 
         self.cmd_pubs = {}
-        for key, arm in (('arm1', s.scenario.arm1), ('arm2', s.scenario.arm2)):
+        self.arms = (('arm1', s.scenario.arm1), ('arm2', s.scenario.arm2))
+        self.state_subs: dict[str, PolledSubscription] = {}
+        self.state_checks = {key: JointStateCheck(arm.model.q_lower, arm.model.q_upper, arm.model.dq_max,
+                                                  max_age_s=s.loss_after_s) for key, arm in self.arms}
+        for key, arm in self.arms:
             ns = arm.namespace
             self.supervisor.add_source(key, needs_command_mode=True)
-            self.create_subscription(JointState, topic_name('joint_states', ns), self._joint_state_cb(key, arm),
-                                     qos_profile(topic_spec('joint_states').qos_kind))
+            self.state_subs[key] = PolledSubscription(
+                self, JointState, topic_name('joint_states', ns),
+                qos_profile(topic_spec('joint_states').qos_kind, depth=STATE_DEPTH))
             self.create_subscription(DiagnosticArray, topic_name('fri_status', ns), self._status_cb(key),
                                      qos_profile(topic_spec('fri_status').qos_kind))
             self.cmd_pubs[key] = self.create_publisher(Float64MultiArray, topic_name('velocity_commands', ns),
-                                                       qos_profile(topic_spec('velocity_commands').qos_kind))
+                                                       publisher_qos_profile(topic_spec('velocity_commands').qos_kind))
+        self.base_cmd = None
         if s.use_odometry:
             self.supervisor.add_source('base', needs_command_mode=False, stale_after_s=s.odom_timeout_s)
             self.create_subscription(Odometry, topic_name('base_odom'), self._odom_cb,
                                      qos_profile(topic_spec('base_odom').qos_kind))
+            self.base_cmd = self.create_publisher(Twist, topic_name('base_cmd_vel'),
+                                                  publisher_qos_profile(topic_spec('base_cmd_vel').qos_kind))
+        self.holds = 0
         self.state_pubs = {key: self.create_publisher(cls, topic_name(key), qos_profile(topic_spec(key).qos_kind))
                            for key, cls in (('mechanism_reference', JointState), ('mechanism_actual', JointState),
                                             ('closure_reference', _pose_stamped()),
                                             ('closure_actual', _pose_stamped()),
                                             ('controller_errors', Float64MultiArray))}
-        self.zero = {key: float64_array_to_msg(np.zeros(arm.model.nq))
-                     for key, arm in (('arm1', s.scenario.arm1), ('arm2', s.scenario.arm2))}
-        # one message per arm, refilled every tick (the layout stays; ~10x cheaper than a new message)
-        self.cmd_msgs = {key: float64_array_to_msg(np.zeros(arm.model.nq))
-                         for key, arm in (('arm1', s.scenario.arm1), ('arm2', s.scenario.arm2))}
-        self.timer = self.create_timer(self.period_s, self._tick)
+        # one serialized command per arm, refilled every tick (the layout stays: see vm_msgs_py.serialized)
+        self.cmd_msgs = {key: SerializedTemplate(float64_array_to_msg(np.zeros(arm.model.nq)), ['data'])
+                         for key, arm in self.arms}
+        self.zero = {key: msg.bytes() for key, msg in self.cmd_msgs.items()}
+        # the ticks keep wall time also under use_sim_time (the arms do): only stamps read the ROS clock
+        self.timer = self.create_timer(self.period_s, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if s.realtime_priority:
             # the executor thread runs the ticks (and the timer thread the executor starts inherits it)
             refused = make_thread_realtime(s.realtime_priority)
@@ -87,32 +117,49 @@ class ControllerNode(Node):
                                f'closure reference from {"/base/odom" if s.use_odometry else "the scenario (fixed)"}')
 
     # ---- inputs ----
-    def _joint_state_cb(self, key: str, arm):
-        names = arm.model.joint_names
+    def _take_joint_states(self) -> None:
+        """Check every joint state that arrived since the last tick; the newest good one is the state."""
+        taken = [(key, arm, got) for key, arm in self.arms for got in iter(self.state_subs[key].take, None)]
+        if not taken:
+            return
+        now_ns, mono_s = time.time_ns(), time.monotonic()
+        clock_s = self.get_clock().now().nanoseconds * 1e-9      # after the takes: no stamp is newer
+        for key, arm, got in taken:
+            self._joint_state(key, arm, got.msg, mono_s - got.age_s(now_ns), clock_s)
 
-        def callback(msg: JointState) -> None:
-            try:
-                q, _, _ = joint_state_to_arrays(msg, names)
-                arm.model.check_q(q, f'{key} joint_states')
-            except (VmMsgsError, ValueError) as exc:
-                self.rejected += 1
-                self.supervisor.rejected(key, f'bad joint state rejected: {exc}')
-                self.get_logger().error(f'{key}: joint state rejected: {exc}', throttle_duration_sec=1.0)
-                return
-            self.q[key] = q
-            self.supervisor.arrived(key, time.monotonic())
-        return callback
+    def _joint_state(self, key: str, arm, msg: JointState, arrival_s: float, clock_s: float) -> None:
+        stamp = msg.header.stamp
+        stamp_s = stamp.sec + stamp.nanosec * 1e-9 if stamp.sec or stamp.nanosec else None
+        try:
+            q, _, _ = joint_state_to_arrays(msg, arm.model.joint_names)
+            arm.model.check_q(q, f'{key} joint_states')
+            self.state_checks[key].check(q, clock_s if stamp_s is None else stamp_s)
+        except (VmMsgsError, ValueError) as exc:      # ImplausibleStateError is a ValueError
+            self.rejected += 1
+            self.supervisor.rejected(key, f'bad joint state rejected: {exc}')
+            self.get_logger().error(f'{key}: joint state rejected: {exc}', throttle_duration_sec=1.0)
+            return
+        problem = '' if stamp_s is None else self.state_checks[key].stamp_problem(stamp_s, clock_s)
+        if problem:                                   # no news about the arm now: not fresh
+            self.stale_states += 1
+            self.get_logger().error(f'{key}: joint state not taken as fresh: {problem}', throttle_duration_sec=1.0)
+            return
+        self.q[key] = self.q_pred[key] = q
+        self.fresh.add(key)
+        self.supervisor.arrived(key, arrival_s)
 
     def _status_cb(self, key: str):
-        """The bridge's ``command_mode`` ('true' while the KRC is in CMD with drives on), else ``state``."""
+        """The bridge's ``command_mode`` ('true' while the KRC is in CMD with drives on), else ``state``;
+        an FRI ``quality`` below OK (BAD, UNACCEPTABLE) counts as out of command mode."""
         def callback(msg: DiagnosticArray) -> None:
             for status in msg.status:
                 values = {kv.key.lower(): kv.value.strip() for kv in status.values}
+                quality_ok = values.get('quality', 'OK').upper() not in _POOR_QUALITY
                 if 'command_mode' in values:
-                    self.supervisor.command_mode(key, values['command_mode'].lower() == 'true')
+                    self.supervisor.command_mode(key, values['command_mode'].lower() == 'true' and quality_ok)
                     return
                 if 'state' in values:
-                    self.supervisor.command_mode(key, values['state'].upper() in _COMMAND_STATES)
+                    self.supervisor.command_mode(key, values['state'].upper() in _COMMAND_STATES and quality_ok)
                     return
         return callback
 
@@ -131,9 +178,15 @@ class ControllerNode(Node):
     # ---- the control cycle ----
     def _tick(self) -> None:
         now = time.monotonic()
+        # a late tick integrates the time that passed (the trajectory keeps up with the wall clock),
+        # up to the loss threshold: beyond it the supervisor has stopped the arms anyway
         dt = self.period_s if self.last_tick_s is None else min(max(now - self.last_tick_s, 0.2 * self.period_s),
-                                                                 5.0 * self.period_s)
+                                                                 max(self.setup.loss_after_s, 5.0 * self.period_s))
         self.last_tick_s = now
+        self._take_joint_states()
+        for key in self.q_pred.keys() - self.fresh:   # no new state: where the last commands took it
+            self.q_pred[key] = self.q_pred[key] + self.dq_sent.get(key, 0.0) * dt
+        self.fresh.clear()
         decision = self.supervisor.tick(now)
         if not decision.run:
             self._hold(decision.reason, decision.changed)
@@ -142,7 +195,7 @@ class ControllerNode(Node):
             self.get_logger().info('both arms fresh and in command mode: commands fade in'
                                    + ('' if not self.started else ' (resuming)'))
         T_ref, V_ref = self._closure_reference(now)
-        q1, q2 = self.q['arm1'], self.q['arm2']
+        q1, q2 = self.q_pred['arm1'], self.q_pred['arm2']
         if not self.started:
             self.controller.start(q1, q2, T_ref, self.setup.scenario.q0_init)
             self.started = True
@@ -156,8 +209,9 @@ class ControllerNode(Node):
             return
         for key, dq in (('arm1', st.dq1), ('arm2', st.dq2)):
             msg = self.cmd_msgs[key]
-            msg.data = array.array('d', dq.tobytes())
-            self.cmd_pubs[key].publish(msg)
+            msg.fill('data', dq)
+            self.cmd_pubs[key].publish(msg.bytes())
+            self.dq_sent[key] = dq
         self.ticks += 1
         if self.ticks % self.setup.state_divider == 0:
             self._publish_state(st, T_ref)
@@ -165,6 +219,10 @@ class ControllerNode(Node):
     def _hold(self, reason: str, changed: bool) -> None:
         self.cmd_pubs['arm1'].publish(self.zero['arm1'])
         self.cmd_pubs['arm2'].publish(self.zero['arm2'])
+        self.dq_sent.clear()
+        if self.base_cmd is not None and (changed or self.holds % self.setup.state_divider == 0):
+            self.base_cmd.publish(Twist())        # the base waits for the arms
+        self.holds += 1
         if changed:
             self.get_logger().warning(f'safety stop, both arms held (zero velocity): {reason}')
         elif not self.started and reason.split(' (')[0] != self.last_reason.split(' (')[0]:
@@ -184,15 +242,22 @@ class ControllerNode(Node):
         names = self.setup.task_names
         p = self.state_pubs
         p['mechanism_reference'].publish(arrays_to_joint_state(names, st.x0_ref, stamp_ns=stamp_ns))
-        q1, q2 = self.q['arm1'], self.q['arm2']
+        q1, q2 = self.q_pred['arm1'], self.q_pred['arm2']
         x0_actual = self.controller.vr.mechanism.task_at(self.controller.measured_q0(q1, q2, T_ref))[0]
         p['mechanism_actual'].publish(arrays_to_joint_state(names, x0_actual, stamp_ns=stamp_ns))
         frame = self.setup.base1_frame
         p['closure_reference'].publish(matrix_to_pose_stamped(T_ref, frame, stamp_ns))
         p['closure_actual'].publish(matrix_to_pose_stamped(st.T_b1_b2, frame, stamp_ns))
         errors = [float(np.linalg.norm(st.x0_ref - x0_actual)), st.closure_error_m, st.closure_error_rad,
-                  st.sigma_min, st.damping, self.step_s, float(self.supervisor.stops), float(self.rejected)]
+                  st.sigma_min, st.damping, self.step_s, float(self.supervisor.stops), float(self.rejected),
+                  self.tau_s, float(self.supervisor.bridged_ticks), float(self.stale_states)]
         p['controller_errors'].publish(float64_array_to_msg(np.array(errors), labels=('errors',)))
+
+
+    def destroy_node(self) -> None:
+        for sub in self.state_subs.values():
+            sub.destroy()
+        super().destroy_node()
 
 
 def _pose_stamped():

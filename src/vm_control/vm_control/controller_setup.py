@@ -29,6 +29,7 @@ class ControllerSetup:
     rate_hz: float
     priority: str
     stale_cycles: int
+    loss_after_s: float            # [s] an arm's state gap up to this is bridged, beyond it a loss
     resume_ramp_s: float
     closure_ramp_s: float
     require_command_mode: bool
@@ -100,6 +101,7 @@ def declare_and_build(node: Node) -> ControllerSetup:
         raise ConfigError(f'parameter {exc}') from exc
     checks = {
         'stale_cycles': (param('stale_cycles', 3), lambda v: v >= 1, 'an integer >= 1 [controller cycles]'),
+        'loss_after_s': (param('loss_after_s', 0.05), lambda v: 0.0 < v <= 1.0, '> 0 and <= 1 [s]'),
         'resume_ramp_s': (param('resume_ramp_s', 0.5), lambda v: 0.0 <= v <= 10.0, '0 to 10 [s]'),
         'closure_ramp_s': (param('closure_ramp_s', 0.05), lambda v: 0.0 <= v <= 10.0, '0 to 10 [s]'),
         'odom_timeout_s': (param('odom_timeout_s', 0.1), lambda v: 0.0 < v <= 5.0, '> 0 and <= 5 [s]'),
@@ -116,6 +118,7 @@ def declare_and_build(node: Node) -> ControllerSetup:
     return ControllerSetup(
         scenario=sc, controller=sc.make_controller(), rate_hz=sc.controller.rate_hz,
         priority=sc.controller.priority, stale_cycles=checks['stale_cycles'][0],
+        loss_after_s=checks['loss_after_s'][0],
         resume_ramp_s=checks['resume_ramp_s'][0], closure_ramp_s=checks['closure_ramp_s'][0],
         require_command_mode=param('require_command_mode', True),
         use_odometry=use_odometry, odom_timeout_s=checks['odom_timeout_s'][0],

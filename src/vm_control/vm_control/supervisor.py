@@ -1,15 +1,19 @@
 """The command guard of the controller: run only while both arms report fresh states in command mode.
 
-Pure logic, no ROS: the node feeds it arrivals and ticks. An arm is *stale* when no state has
-arrived for ``stale_cycles`` controller ticks AND for ``stale_cycles`` nominal periods of wall
-time (other sources, like the base odometry, have their own timeout; both conditions, so that
-neither a stalled executor nor a burst of catch-up ticks fakes a loss). Any arm stale, invalid or
-out of command mode (or the base odometry stale, where one is used) stops both arms at once; a
-rejected message always stops them for at least one tick, even when a good one follows before it.
-When everything is back, the task fades in over ``resume_ramp_s`` and the closure (a moving base
-did not wait) over the shorter ``closure_ramp_s``, each with a quintic ramp that advances at most
-one period per tick, so the arms never see a velocity step (not even when the controller's ticks
-come late: a stall slows the fade-in, it does not skip it).
+Pure logic, no ROS: the node feeds it arrivals and ticks. A short gap in an arm's states is not
+a loss: a non-real-time host delays a sample now and then, and holding the arms for it while the
+base drives on is what costs the closure. So an arm's state is *late* after ``stale_cycles``
+periods without one (the node then bridges the gap with the state predicted from what it
+commanded; :attr:`Decision.bridged` names the late ones), and *lost* only after ``loss_after_s``
+(default 50 ms, the bridges' command watchdog) -- measured both in controller ticks AND in wall
+time, so that neither a stalled executor nor a burst of catch-up ticks fakes a loss. Other sources,
+like the base odometry, have their own timeout. A lost arm, a rejected message, an arm out of
+command mode or with an FRI quality below OK (or the base odometry lost, where one is used) stops
+both arms at once; a rejected message always stops them for at least one tick, even when a good
+one follows before it. When everything is back, the task fades in over ``resume_ramp_s`` and the
+closure (a moving base did not wait) over the shorter ``closure_ramp_s``, each with a quintic ramp
+that advances at most one period per tick, so the arms never see a velocity step (not even when
+the controller's ticks come late: a stall slows the fade-in, it does not skip it).
 """
 
 from __future__ import annotations
@@ -24,8 +28,9 @@ class SourceState:
     """Freshness of one input stream (an arm's joint states, or the base odometry)."""
 
     name: str
-    stale_after_ticks: int
-    stale_after_s: float
+    stale_after_ticks: int                  # lost after this many ticks ...
+    stale_after_s: float                    # ... and this long [s] without a state
+    late_after_s: float = float('inf')      # [s] a gap to bridge from here on (arms only)
     last_arrival_s: float | None = None
     ticks_since: int = 0
     invalid: str | None = None          # why a message was rejected: held until a tick saw it and a good one came
@@ -38,6 +43,9 @@ class SourceState:
             return False
         return self.ticks_since < self.stale_after_ticks or now_s - self.last_arrival_s <= self.stale_after_s
 
+    def late(self, now_s: float) -> bool:
+        return self.last_arrival_s is not None and now_s - self.last_arrival_s > self.late_after_s
+
 
 @dataclass
 class Decision:
@@ -46,6 +54,7 @@ class Decision:
     closure_scale: float  # 0..1: fades the closure rows in after a stop (over closure_ramp_s, faster)
     reason: str           # why not running ('' while running)
     changed: bool         # run/stop switched at this tick
+    bridged: tuple = ()   # sources whose state is late but not lost: run on the predicted state
 
 
 @dataclass
@@ -55,17 +64,21 @@ class SafetySupervisor:
     resume_ramp_s: float = 0.5
     require_command_mode: bool = True
     closure_ramp_s: float = 0.05
+    loss_after_s: float = 0.05
     sources: dict[str, SourceState] = field(default_factory=dict)
     stops: int = 0
+    bridged_ticks: int = 0        # ticks run on a predicted state
     _running: bool = False
     _ramp_s: float = 0.0          # fade-in time so far: at most one period per tick
     _last_tick_s: float | None = None
 
     def add_source(self, name: str, needs_command_mode: bool, stale_after_s: float | None = None) -> None:
-        """A stream to watch; ``stale_after_s`` defaults to ``stale_cycles`` controller periods."""
-        after_s = self.stale_cycles * self.period_s if stale_after_s is None else stale_after_s
+        """A stream to watch. An arm (``stale_after_s`` None) is late after ``stale_cycles`` periods and
+        lost after ``loss_after_s``; another source is lost after its ``stale_after_s``."""
+        late_s = self.stale_cycles * self.period_s
+        after_s = max(self.loss_after_s, late_s) if stale_after_s is None else stale_after_s
         ticks = max(self.stale_cycles, round(after_s / self.period_s))
-        self.sources[name] = SourceState(name, ticks, after_s,
+        self.sources[name] = SourceState(name, ticks, after_s, late_s if stale_after_s is None else float('inf'),
                                          in_command_mode=None if needs_command_mode else True)
 
     def arrived(self, name: str, now_s: float) -> None:
@@ -103,7 +116,10 @@ class SafetySupervisor:
         else:
             self._running, self._ramp_s = True, 0.0
         self._last_tick_s = now_s
-        return Decision(True, self._fade(self.resume_ramp_s), self._fade(self.closure_ramp_s), '', not was_running)
+        bridged = tuple(src.name for src in self.sources.values() if src.late(now_s))
+        self.bridged_ticks += bool(bridged)
+        return Decision(True, self._fade(self.resume_ramp_s), self._fade(self.closure_ramp_s), '', not was_running,
+                        bridged)
 
     def _fade(self, ramp_s: float) -> float:
         return 1.0 if ramp_s <= 0.0 else quintic(self._ramp_s / ramp_s)[0]
@@ -114,8 +130,8 @@ class SafetySupervisor:
                 return f'{src.name}: {src.invalid}'
             if not src.fresh(now_s):
                 return f'{src.name}: no state yet' if src.last_arrival_s is None else \
-                    f'{src.name}: state stale ({now_s - src.last_arrival_s:.3f} s old)'
+                    f'{src.name}: state lost ({now_s - src.last_arrival_s:.3f} s old, lost after {src.stale_after_s:g} s)'
             if self.require_command_mode and src.in_command_mode is not True:
-                return f'{src.name}: not in command mode' if src.in_command_mode is False else \
-                    f'{src.name}: command mode unknown (no FRI status yet)'
+                return f'{src.name}: not in command mode or FRI quality below OK' \
+                    if src.in_command_mode is False else f'{src.name}: command mode unknown (no FRI status yet)'
         return ''
