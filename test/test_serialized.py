@@ -63,3 +63,27 @@ def test_a_wrong_length_is_refused_and_leaves_the_bytes_alone():
 def test_a_field_that_is_not_a_float64_sequence_is_refused():
     with pytest.raises((ValueError, TypeError, AssertionError)):
         SerializedTemplate(JointState(name=NAMES), ['name'])
+
+
+def test_odometry_scalars_refilled_equal_the_message_serialized_by_rclpy():
+    from nav_msgs.msg import Odometry
+    fields = ['pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.orientation.z', 'pose.pose.orientation.w',
+              'twist.twist.linear.x', 'twist.twist.linear.y', 'twist.twist.angular.z']
+    msg = Odometry(child_frame_id='base_link')
+    msg.header.frame_id = 'odom'
+    msg.pose.covariance[0] = 1e-4
+    template = SerializedTemplate(msg, stamp=True, scalars=fields)
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        values = rng.normal(size=len(fields)).tolist()
+        template.set_scalars(values)
+        template.stamp(123_456_789_012)
+        expected = deserialize_message(serialize_message(msg), Odometry)
+        for name, value in zip(fields, values):
+            *head, last = name.split('.')
+            target = expected
+            for part in head:
+                target = getattr(target, part)
+            setattr(target, last, value)
+        expected.header.stamp.sec, expected.header.stamp.nanosec = 123, 456_789_012
+        assert deserialize_message(template.bytes(), Odometry) == expected

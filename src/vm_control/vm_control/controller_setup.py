@@ -39,6 +39,7 @@ class ControllerSetup:
     realtime_priority: int         # SCHED_FIFO priority of the executor thread (0: normal scheduling)
     base1_frame: str
     task_names: list[str]
+    _frames_cache: tuple | None = None
 
     def closure_from_odometry(self, T_odom_base: np.ndarray, twist_body: np.ndarray,
                               age_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -46,23 +47,33 @@ class ControllerSetup:
 
         The pose is extrapolated over ``age_s`` with the measured twist (odometry comes at 100 Hz,
         the controller runs at 500 Hz); the twist (body frame, nav_msgs convention) becomes the
-        linear velocity of the arm mount and the angular velocity, both in base 1.
+        linear velocity of the arm mount and the angular velocity, both in base 1. Runs every tick:
+        the constant frames are computed once (``_frames``).
         """
-        sc = self.scenario
+        T_b1_w, R_b1_w, T_base_mount = self._frames()
         R = T_odom_base[:3, :3]
         v_w, w_w = R @ twist_body[:3], R @ twist_body[3:]
         T = T_odom_base.copy()
         if age_s > 0.0:
             T[:3, 3] += v_w * age_s
             angle = w_w[2] * age_s
-            c, s = np.cos(angle), np.sin(angle)
-            T[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
-        T_w_mount = T @ sc.mobile_base.model.T_base_mount
-        r = T_w_mount[:3, 3] - T[:3, 3]
-        v_mount = v_w + np.cross(w_w, r)
-        T_w_b1 = sc.arm1.T_world_base
-        R_b1_w = T_w_b1[:3, :3].T
-        return inverse(T_w_b1) @ T_w_mount, np.concatenate([R_b1_w @ v_mount, R_b1_w @ w_w])
+            if angle:
+                c, s = np.cos(angle), np.sin(angle)
+                T[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
+        T_w_mount = T @ T_base_mount
+        (rx, ry, rz), (wx, wy, wz) = (T_w_mount[:3, 3] - T[:3, 3]).tolist(), w_w.tolist()
+        v_mount = v_w + np.array([wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx])   # w x r (np.cross: 10x)
+        V = np.empty(6)
+        V[:3], V[3:] = R_b1_w @ v_mount, R_b1_w @ w_w
+        return T_b1_w @ T_w_mount, V
+
+    def _frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(T_base1_world, R_base1_world, T_base_mount): constant for the run."""
+        if self._frames_cache is None:
+            sc = self.scenario
+            T_w_b1 = sc.arm1.T_world_base
+            self._frames_cache = (inverse(T_w_b1), T_w_b1[:3, :3].T.copy(), sc.mobile_base.model.T_base_mount)
+        return self._frames_cache
 
 
 def declare_and_build(node: Node) -> ControllerSetup:

@@ -31,7 +31,8 @@ from vm_description.errors import ConfigError
 from vm_msgs_py.conversions import se3_twist_to_odometry
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.params import declare
-from vm_msgs_py.topics import msg_class, qos_profile, topic_spec
+from vm_msgs_py.serialized import SerializedTemplate
+from vm_msgs_py.topics import msg_class, publisher_qos_profile, qos_profile, topic_spec
 
 from vm_fri_mock.base_mock import BaseConfigError, BaseLimits, BaseMock, OdomNoise
 
@@ -76,7 +77,8 @@ class BaseMockNode(Node):
             self.get_logger().warning(f'the circle needs {self.base.circle_peak[0]:.3f} m/s, more than '
                                       f'limits.linear_velocity {limits.linear_velocity} (not applied to circles)')
         spec = topic_spec('base_odom')
-        self.pub = self.create_publisher(msg_class(spec.msg_type), spec.pattern, qos_profile(spec.qos_kind))
+        self.pub = self.create_publisher(msg_class(spec.msg_type), spec.pattern, publisher_qos_profile(spec.qos_kind))
+        self.odom = self._odometry_template()
         spec = topic_spec('base_cmd_vel')
         self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_cmd_vel, qos_profile(spec.qos_kind))
         self.t0_ns = None
@@ -102,14 +104,25 @@ class BaseMockNode(Node):
         if self.base.overridden != overridden:
             self._log_override(state.pose)
         (x, y, theta), (vx, vy, wz) = state.reported_pose, state.reported_twist_base
-        msg = se3_twist_to_odometry(_planar(x, y, theta), (vx, vy, 0.0, 0.0, 0.0, wz), self.frame_id,
-                                    self.child_frame_id, now_ns)
+        if not all(math.isfinite(v) for v in (x, y, theta, vx, vy, wz)):
+            self.get_logger().error('non-finite base state: odometry not published', throttle_duration_sec=1.0)
+            return
+        self.odom.set_scalars((x, y, math.sin(0.5 * theta), math.cos(0.5 * theta), vx, vy, wz))
+        self.odom.stamp(now_ns)
+        self.pub.publish(self.odom.bytes())
+
+    def _odometry_template(self) -> SerializedTemplate:
+        """The odometry message, serialized once: only the planar pose, twist and stamp change
+        (a publish of the message itself cost most of this node's CPU at 100 Hz)."""
+        msg = se3_twist_to_odometry(_planar(0.0, 0.0, 0.0), np.zeros(6), self.frame_id, self.child_frame_id)
         n = self.noise
         for cov, (lin, ang) in ((msg.pose.covariance, (n.position, n.heading)),
                                 (msg.twist.covariance, (n.linear_velocity, n.angular_velocity))):
             cov[0] = cov[7] = lin ** 2
             cov[35] = ang ** 2
-        self.pub.publish(msg)
+        return SerializedTemplate(msg, stamp=True, scalars=(
+            'pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.orientation.z', 'pose.pose.orientation.w',
+            'twist.twist.linear.x', 'twist.twist.linear.y', 'twist.twist.angular.z'))
 
     def _log_override(self, pose: np.ndarray) -> None:
         at = f'({pose[0]:.3f} m, {pose[1]:.3f} m, {pose[2]:.3f} rad)'

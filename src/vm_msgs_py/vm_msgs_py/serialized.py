@@ -8,7 +8,8 @@ arrays of the same length -- can keep one serialized copy and overwrite only the
 :class:`SerializedTemplate` lets rclpy serialize the message once with marker values in the fields
 that change, finds where the markers landed in the CDR bytes and afterwards writes new values
 there: the layout is rclpy's own, never written by hand. Only fixed-size fields can be patched
-(float64 arrays of the template's length, the header stamp); anything else needs a new template.
+(float64 arrays of the template's length, float64 scalars, the header stamp); anything else needs
+a new template.
 """
 
 from __future__ import annotations
@@ -32,19 +33,24 @@ def _markers(n: int, seed: int) -> np.ndarray:
 
 
 class SerializedTemplate:
-    """CDR bytes of ``msg`` with the float64 sequences named in ``arrays`` (dotted attribute paths,
-    e.g. 'position') and, with ``stamp``, ``header.stamp`` patchable in place.
+    """CDR bytes of ``msg`` with the float64 sequences named in ``arrays`` and the float64 fields
+    named in ``scalars`` (dotted attribute paths, e.g. 'position', 'pose.pose.position.x') and, with
+    ``stamp``, ``header.stamp`` patchable in place.
 
     Raises: ValueError when a marker cannot be found exactly once (a field that is not a plain
-    float64 sequence of the message).
+    float64 sequence or float64 of the message).
     """
 
-    def __init__(self, msg: Any, arrays: Sequence[str], stamp: bool = False) -> None:
+    def __init__(self, msg: Any, arrays: Sequence[str] = (), stamp: bool = False, scalars: Sequence[str] = ()) -> None:
         lengths, values = {}, {}
         for i, name in enumerate(arrays):
             values[name] = np.asarray(_get(msg, name), dtype=np.float64).copy()
             lengths[name] = values[name].size
             _set(msg, name, _markers(lengths[name], i).tolist())
+        scalar_values = [float(_get(msg, name)) for name in scalars]
+        scalar_markers = _markers(len(scalars), len(arrays) + 1).tolist()
+        for name, marker in zip(scalars, scalar_markers):
+            _set(msg, name, marker)
         stamp_ns = None
         if stamp:
             stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -59,6 +65,9 @@ class SerializedTemplate:
                 self._offsets[name] = (_find_once(data, _markers(n, i).astype(self._endian + 'f8').tobytes(), name), n)
             else:
                 self._offsets[name] = (0, 0)
+        self._scalars = [_find_once(data, struct.pack(self._endian + 'd', marker), name)
+                         for name, marker in zip(scalars, scalar_markers)]
+        self._scalar_format = self._endian + 'd'
         self._stamp_offset = None
         if stamp:
             self._stamp_offset = _find_once(data, struct.pack(self._endian + 'iI', _STAMP_SEC, _STAMP_NANOSEC),
@@ -67,6 +76,9 @@ class SerializedTemplate:
         for name, value in values.items():     # the template starts as the message it was made from
             _set(msg, name, value.tolist())
             self.fill(name, value)
+        for name, value in zip(scalars, scalar_values):
+            _set(msg, name, value)
+        self.set_scalars(scalar_values)
         if stamp:
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
             self.stamp(stamp_ns)
@@ -81,6 +93,12 @@ class SerializedTemplate:
         if a.shape != (n,):
             raise ShapeError(name, f'shape ({n},)', a.shape)
         self._data[offset:offset + 8 * n] = a.tobytes()
+
+    def set_scalars(self, values: Sequence[float]) -> None:
+        """Overwrite the ``scalars`` fields, in the order they were named."""
+        pack, data, fmt = struct.pack_into, self._data, self._scalar_format
+        for offset, value in zip(self._scalars, values, strict=True):
+            pack(fmt, data, offset, value)
 
     def stamp(self, stamp_ns: int) -> None:
         """Set header.stamp to ``stamp_ns`` [ns since epoch]."""
