@@ -257,10 +257,10 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
           f'after {RESUME_RAMP_S} s {ramp[-1]:.3g} rad/s')
     assert during.sum() > 10 and (speed[during] == 0.0).any()
     assert np.isfinite(dq).all(), 'a non-finite command'
-    # each NaN state the controller takes holds both arms at its next tick, a safety stop (one that
-    # comes while it already holds adds none): the controller's own counters, timing aside
+    # every NaN state the controller takes is refused and counted, no good one is, and the refusals hold
+    # both arms (a safety stop; several NaN states taken at one tick, as on a busy machine, are one stop)
     rejected, stops = rows[REJECTED] - rejected_before, rows[STOPS] - stops_before
-    assert rejected >= 1 and stops >= 0.5 * rejected, f'{rejected:g} NaN states rejected, {stops:g} stops'
+    assert 1 <= rejected <= NAN_STATES and stops >= 1, f'{rejected:g} NaN states rejected, {stops:g} stops'
     # between NaN states the bridge's good ones fade the commands in again from zero; how far they get
     # depends on this machine's gaps between NaN states (up to ~0.1 s): never beyond the speed before
     assert speed[during].max() <= 1.5 * peak_before, 'a command moved faster while states were NaN'
