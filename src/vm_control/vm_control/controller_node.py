@@ -242,7 +242,7 @@ class ControllerNode(Node):
         names = self.setup.task_names
         p = self.state_pubs
         p['mechanism_reference'].publish(arrays_to_joint_state(names, st.x0_ref, stamp_ns=stamp_ns))
-        q1, q2 = self.q_pred['arm1'], self.q_pred['arm2']
+        q1, q2 = self.q['arm1'], self.q['arm2']   # measured: what the object really does
         x0_actual = self.controller.vr.mechanism.task_at(self.controller.measured_q0(q1, q2, T_ref))[0]
         p['mechanism_actual'].publish(arrays_to_joint_state(names, x0_actual, stamp_ns=stamp_ns))
         frame = self.setup.base1_frame
