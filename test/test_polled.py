@@ -36,7 +36,7 @@ def test_no_executor_takes_it_and_the_owner_takes_every_message(ros_context, spi
     assert polled.taken == 20 and polled.take() is None
 
 
-def test_take_newest_drops_the_older_ones_and_raw_gives_the_cdr_bytes(ros_context, spin_nodes):
+def test_two_subscriptions_of_one_topic_each_take_every_message_and_raw_gives_the_cdr_bytes(ros_context, spin_nodes):
     from rclpy.node import Node
     from rclpy.serialization import deserialize_message
     from std_msgs.msg import Float64MultiArray
@@ -44,7 +44,7 @@ def test_take_newest_drops_the_older_ones_and_raw_gives_the_cdr_bytes(ros_contex
     from vm_msgs_py.topics import qos_profile
 
     owner = Node('owner', context=ros_context)
-    newest = PolledSubscription(owner, Float64MultiArray, '/polled/x', qos_profile('latest', depth=10))
+    decoded = PolledSubscription(owner, Float64MultiArray, '/polled/x', qos_profile('latest', depth=10))
     raw = PolledSubscription(owner, Float64MultiArray, '/polled/x', qos_profile('latest', depth=10), raw=True)
     pub = owner.create_publisher(Float64MultiArray, '/polled/x', qos_profile('latest', depth=10))
     spin_nodes(owner, executor='events')
@@ -52,12 +52,12 @@ def test_take_newest_drops_the_older_ones_and_raw_gives_the_cdr_bytes(ros_contex
     for i in range(5):
         pub.publish(Float64MultiArray(data=[float(i)]))
     seen = []
-    wait_for(lambda: (got := newest.take_newest()) is not None and seen.append(got.msg.data[0]) is None
-             and seen[-1] == 4.0, description='the newest message')
-    assert newest.taken == 5 and newest.take() is None    # the older ones were taken and dropped
+    wait_for(lambda: seen.extend(m.msg.data[0] for m in iter(decoded.take, None)) or len(seen) >= 5,
+             description='5 messages')
+    assert seen == [0.0, 1.0, 2.0, 3.0, 4.0] and decoded.take() is None
     first = wait_for(raw.take, description='a raw message')
     assert isinstance(first.msg, bytes)
     assert list(deserialize_message(first.msg, Float64MultiArray).data) == [0.0]
-    newest.destroy()
-    newest.destroy()                                     # idempotent
+    decoded.destroy()
+    decoded.destroy()                                     # idempotent
     wait_for(lambda: pub.get_subscription_count() == 1, description='the destroyed one leaves the graph')

@@ -44,7 +44,7 @@ def _never_called(*_: Any) -> None:
 
 
 class PolledSubscription:
-    """A subscription of ``node`` taken from directly: :meth:`take`, :meth:`take_newest`.
+    """A subscription of ``node`` taken from directly with :meth:`take`.
 
     Thread-safe against the node's executor (which never touches it); one thread takes.
     """
@@ -73,13 +73,6 @@ class PolledSubscription:
         msg, info = got
         received = info.get('received_timestamp') or time.time_ns()
         return Taken(msg, received, info.get('source_timestamp') or received)
-
-    def take_newest(self) -> Optional[Taken]:
-        """The newest message waiting (older ones are taken and dropped), or None when there is none."""
-        newest = None
-        while (got := self.take()) is not None:
-            newest = got
-        return newest
 
     def publisher_count(self) -> int:
         return self.subscription.get_publisher_count()
