@@ -5,8 +5,7 @@ Runs first the machine alone (bench/machine_stalls.py's periodic SCHED_FIFO thre
 recording on (``--seconds``, 60 by default), as a user's ``bash scripts/main.sh`` does. From 8 s
 into the run (after start-up) every process of the suite is sampled from /proc: CPU time per
 process and per thread, and
-for the controller's executor thread (the one that runs the ticks: the process's main thread) the
-time it spent runnable but waiting for a CPU (/proc/<pid>/task/<tid>/schedstat, second field).
+for the controller's tick thread (named vm-ticks) the time it spent runnable but waiting for a CPU
 Then the bag alone gives the rest: command and joint-state rates, joint states recorded against
 the measurements the bridges answered (their last fri_status), safety stops, the FRI link (drops
 out of command mode, the worst quality seen), trajectory time against wall time, and the grasp of
@@ -126,9 +125,10 @@ class Sampler(threading.Thread):
             for tid, (cpu, wait, name) in last.items():
                 c0, w0, _ = first.get(tid, (0.0, 0.0, name))
                 threads[tid] = (100 * (cpu - c0) / span, 100 * (wait - w0) / span, name)
+            # the thread that runs the control ticks: vm-ticks where there is one, else the main thread
+            ticks = next((t for t in threads.values() if t[2] == 'vm-ticks'), threads.get(pid, (0, 0, '')))
             figure = {'cpu': sum(c for c, _, _ in threads.values()), 'threads': threads,
-                      'main_wait': threads.get(pid, (0, 0, ''))[1], 'main_cpu': threads.get(pid, (0, 0, ''))[0],
-                      'span_s': span}
+                      'main_wait': ticks[1], 'main_cpu': ticks[0], 'span_s': span}
             name = self.names[pid]
             if name not in out or out[name]['span_s'] < span:   # a short-lived namesake (a probe) is not the node
                 out[name] = figure
@@ -209,6 +209,7 @@ def main() -> int:
     ap.add_argument('--seconds', type=float, default=60.0, help='[s] main job duration (default 60)')
     ap.add_argument('--idle-seconds', type=float, default=20.0, help='[s] machine-alone measurement (0: skip)')
     ap.add_argument('--keep', type=pathlib.Path, default=None, help='run directory to keep (default: a temp dir)')
+    ap.add_argument('--threads', action='store_true', help='also print each process\'s threads (CPU, runnable-wait)')
     args = ap.parse_args()
 
     if args.idle_seconds > 0:
@@ -246,9 +247,13 @@ def main() -> int:
     row('whole-suite CPU (one core = 100 %), steady state', f'{total:.0f} % (' + ', '.join(
         f'{n} {p["cpu"]:.0f}' for n, p in sorted(procs.items(), key=lambda kv: -kv[1]['cpu'])) + ')', '<= 120 %')
     row('  the same over the whole run, start-up included (vm-launch)', f'{whole} %', '')
+    if args.threads:
+        for n, p in sorted(procs.items(), key=lambda kv: -kv[1]['cpu']):
+            busy = sorted(p['threads'].values(), key=lambda t: -t[0])
+            print(f'    {n}: ' + ', '.join(f'{name} {cpu:.1f} (wait {wait:.1f})' for cpu, wait, name in busy if cpu >= 0.3))
     ctrl = procs.get('vm-controller')
     if ctrl:
-        row('controller executor thread waiting runnable', f'{ctrl["main_wait"]:.1f} % of wall time '
+        row('controller tick thread waiting runnable', f'{ctrl["main_wait"]:.1f} % of wall time '
             f'(its CPU {ctrl["main_cpu"]:.0f} %)', '<= 15 %')
     for arm in ('arm1', 'arm2'):
         rate = fig['rates_hz'].get(f'/{arm}/velocity_controller/commands', 0.0)

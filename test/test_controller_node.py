@@ -19,7 +19,7 @@ from std_msgs.msg import Float64MultiArray
 from conftest import CONFIG
 from fake_arms import FakeArm, FakeBase
 from node_fixtures import fifo_allowed, run_and_watch
-from vm_control.controller_node import ControllerNode
+from vm_control.controller_node import GIL_SWITCH_INTERVAL_S, TICKS_THREAD, ControllerNode
 from vm_control.errors import ConfigError
 from vm_control.scenario import load_scenario
 from vm_msgs_py.conversions import msg_to_float64_array
@@ -33,6 +33,10 @@ class Rig:
     """Controller + two fake arms (+ fake base) spun on one executor in a background thread."""
 
     def __init__(self, scenario_path, **params) -> None:
+        # as in vm-controller's process: the tick thread gets the GIL within 0.5 ms of asking, here
+        # from the executor thread that serves the fake arms (restored in close)
+        self.switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         sc = load_scenario(scenario_path)
@@ -71,6 +75,7 @@ class Rig:
         for n in self.nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=self.context)
+        sys.setswitchinterval(self.switch_interval)
 
 
 @pytest.fixture
@@ -281,21 +286,58 @@ def test_a_string_for_a_float_parameter_is_refused():
 
 
 def test_realtime_priority_puts_the_control_ticks_and_the_dds_threads_under_sched_fifo():
-    """The vm-controller process's executor thread (its main thread) runs SCHED_FIFO at the priority and
+    """The vm-controller process's tick thread (named vm-ticks) runs SCHED_FIFO at the priority and
     every other thread (DDS delivers the joint states there) 5 below; or, where the user may not, all keep
     normal scheduling and it says so."""
     exe = pathlib.Path(sys.executable).parent / 'vm-controller'
     cmd = [str(exe), '--ros-args', '-p', f'scenario_file:={EXP1}', '-p', 'realtime_priority:=30']
     allowed = fifo_allowed()
+    at_30: list[str] = []
 
-    def all_fifo(policies) -> bool:      # the main thread's id is the process id, the smallest
-        return len(policies) > 3 and policies[min(policies)] == (os.SCHED_FIFO, 30) and \
-            all(policy == os.SCHED_FIFO for policy, _ in policies.values())
+    def all_fifo(policies) -> bool:
+        if len(policies) <= 3 or not all(policy == os.SCHED_FIFO for policy, _ in policies.values()):
+            return False
+        top = [tid for tid, (_, prio) in policies.items() if prio == 30]
+        at_30[:] = [_comm(tid) for tid in top]
+        return at_30 == [TICKS_THREAD]
 
     # without the privilege: until the node's DDS threads exist (it is built), then its warning is out
     policies, out, code = run_and_watch(cmd, all_fifo if allowed else (lambda p: len(p) > 3))
     if allowed:
-        assert all_fifo(policies), (policies, out)
+        assert at_30 == [TICKS_THREAD], (policies, at_30, out)
         assert sorted({prio for _, prio in policies.values()}) == [25, 30], policies
     assert code == 0, out
     assert ('control ticks keep normal scheduling: SCHED_FIFO 30 refused' in out) != allowed, out
+
+
+def _comm(tid: int) -> str:
+    """The OS name of thread ``tid`` (of any process: /proc/<tid> names the thread too)."""
+    try:
+        return pathlib.Path(f'/proc/{tid}/comm').read_text().strip()
+    except OSError:
+        return ''
+
+
+def test_state_messages_are_what_the_conversions_build():
+    """The controller's refilled state messages deserialize to what vm_msgs_py.conversions would build."""
+    import pinocchio as pin
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    from vm_control.controller_node import _StateMessages
+    from vm_msgs_py.conversions import arrays_to_joint_state, float64_array_to_msg, matrix_to_pose_stamped
+    from vm_msgs_py.topics import CONTROLLER_ERROR_FIELDS
+    names = ['x', 'y', 'z']
+    m = _StateMessages(names, 'arm1_base')
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        stamp = int(rng.integers(0, 2**31 * 10**9))      # header stamps: int32 seconds
+        x = rng.normal(size=3)
+        assert deserialize_message(m.joints(m.mechanism_actual, x, stamp), JointState) == \
+            arrays_to_joint_state(names, x, stamp_ns=stamp)
+        T = pin.SE3.Random().homogeneous
+        assert deserialize_message(m.pose(m.closure_reference, T, stamp), PoseStamped) == \
+            matrix_to_pose_stamped(T, 'arm1_base', stamp)
+        errors = rng.normal(size=len(CONTROLLER_ERROR_FIELDS))
+        m.errors.fill('data', errors)
+        assert deserialize_message(m.errors.bytes(), Float64MultiArray) == float64_array_to_msg(errors, ('errors',))

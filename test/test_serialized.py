@@ -87,3 +87,21 @@ def test_odometry_scalars_refilled_equal_the_message_serialized_by_rclpy():
             setattr(target, last, value)
         expected.header.stamp.sec, expected.header.stamp.nanosec = 123, 456_789_012
         assert deserialize_message(template.bytes(), Odometry) == expected
+
+
+def test_serialize_exact_ends_where_the_message_ends():
+    """rclpy's serialize_message pads a JointState without velocity with undefined bytes, which bag
+    readers refuse (rosbags: more than 3 trailing bytes); serialize_exact gives the message alone."""
+    from rosbags.typesys import Stores, get_typestore
+    from vm_msgs_py.serialized import serialize_exact
+    store = get_typestore(Stores.ROS2_JAZZY)
+    rng = np.random.default_rng(5)
+    for n, velocity in ((7, False), (7, True), (6, False), (3, True), (0, False)):
+        msg = JointState(name=[f'j{i}' for i in range(n)], position=rng.normal(size=n).tolist(),
+                         velocity=rng.normal(size=n).tolist() if velocity else [], effort=rng.normal(size=n).tolist())
+        data = serialize_exact(msg)
+        assert deserialize_message(data, JointState) == msg
+        with pytest.raises(Exception):                 # one byte less is not the message any more
+            deserialize_message(data[:-1], JointState)
+        decoded = store.deserialize_cdr(data, 'sensor_msgs/msg/JointState')
+        assert decoded.position.tolist() == list(msg.position) and decoded.effort.tolist() == list(msg.effort)

@@ -1,13 +1,14 @@
 """``vm-controller``: node ``vm_controller`` -- the virtual-mechanism controller on ROS 2 topics.
 
-Each tick (a 500 Hz wall-clock timer, also under use_sim_time) takes both arms' ``joint_states``
-from polled subscriptions (vm_msgs_py.polled: no executor callback per state). Every state waiting
+Each tick (500 Hz on the monotonic clock, also under use_sim_time, run by a thread of its own: an
+executor timer costs four times its CPU) takes both arms' ``joint_states``, their ``fri_status``
+and the base's ``/base/odom`` from polled subscriptions (vm_msgs_py.polled: no executor callback
+per message; the node's executor only serves parameters and services). Every state waiting
 is checked -- finite, inside the robot's limits, no jump faster than the joint can move
 (vm_control.state_check): a bad one is counted in ``rejected_inputs`` and holds both arms; one
 stamped more than ``loss_after_s`` ago or from the future is not fresh (``stale_states``) -- and
 the newest good one is the arm's state. A tick without a new state runs from the state predicted
-by what it commanded: a gap shorter than ``loss_after_s`` is bridged (SafetySupervisor). The node
-also subscribes ``fri_status`` and, when arm 2 rides on a base, ``/base/odom``; runs
+by what it commanded: a gap shorter than ``loss_after_s`` is bridged (SafetySupervisor). It runs
 ``VmController.step``; publishes both arms' ``velocity_controller/commands`` (pre-serialized,
 vm_msgs_py.serialized) and, every ``state_divider`` ticks, its own state (mechanism
 reference/actual, closure reference/actual, errors). The scenario file gives robots, grasps,
@@ -19,14 +20,15 @@ starts and every ``state_divider`` ticks after).
 
 from __future__ import annotations
 
+import math
 import sys
+import threading
 import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -36,19 +38,21 @@ from vm_control.errors import VmError
 from vm_control.state_check import JointStateCheck
 from vm_control.supervisor import SafetySupervisor
 from vm_msgs_py.conversions import (arrays_to_joint_state, float64_array_to_msg, joint_state_to_arrays,
-                                    matrix_to_pose_stamped, odometry_to_matrix_twist)
+                                    matrix_to_pose_stamped, odometry_to_matrix_twist, rotation_to_quaternion)
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.polled import PolledSubscription
 from vm_msgs_py.serialized import SerializedTemplate
-from vm_msgs_py.realtime import make_thread_realtime, realtime_rest_of_process
+from vm_msgs_py.tap import TapWriter
+from vm_msgs_py.realtime import make_thread_realtime, name_this_thread, realtime_rest_of_process
 from vm_msgs_py.errors import VmMsgsError
-from vm_msgs_py.topics import publisher_qos_profile, qos_profile, topic_name, topic_spec
+from vm_msgs_py.topics import CONTROLLER_ERROR_FIELDS, publisher_qos_profile, qos_profile, topic_name, topic_spec
 
 _COMMAND_STATES = {'CMD', 'COMMAND', 'FRI_STATE_CMD', '2'}
 _POOR_QUALITY = {'BAD', 'UNACCEPTABLE'}
 # joint states kept between two ticks: every one is checked (a NaN is never overwritten unseen),
 # the newest good one is used; 2 ms ticks see 1, a stalled tick a short backlog
 STATE_DEPTH = 10
+TICKS_THREAD = 'vm-ticks'      # the OS name of the thread that runs the control ticks
 
 
 class ControllerNode(Node):
@@ -75,8 +79,11 @@ class ControllerNode(Node):
         self.step_s = 0.0
 
         self.cmd_pubs = {}
+        self.cmd_taps: dict[str, TapWriter] = {}
         self.arms = (('arm1', s.scenario.arm1), ('arm2', s.scenario.arm2))
         self.state_subs: dict[str, PolledSubscription] = {}
+        self.status_subs: dict[str, PolledSubscription] = {}
+        self.odom_sub: PolledSubscription | None = None
         self.state_checks = {key: JointStateCheck(arm.model.q_lower, arm.model.q_upper, arm.model.dq_max,
                                                   max_age_s=s.loss_after_s) for key, arm in self.arms}
         for key, arm in self.arms:
@@ -85,15 +92,16 @@ class ControllerNode(Node):
             self.state_subs[key] = PolledSubscription(
                 self, JointState, topic_name('joint_states', ns),
                 qos_profile(topic_spec('joint_states').qos_kind, depth=STATE_DEPTH))
-            self.create_subscription(DiagnosticArray, topic_name('fri_status', ns), self._status_cb(key),
-                                     qos_profile(topic_spec('fri_status').qos_kind))
+            self.status_subs[key] = PolledSubscription(self, DiagnosticArray, topic_name('fri_status', ns),
+                                                       qos_profile(topic_spec('fri_status').qos_kind))
             self.cmd_pubs[key] = self.create_publisher(Float64MultiArray, topic_name('velocity_commands', ns),
                                                        publisher_qos_profile(topic_spec('velocity_commands').qos_kind))
+            self.cmd_taps[key] = TapWriter(self, topic_name('velocity_commands', ns))   # the recorder's copy
         self.base_cmd = None
         if s.use_odometry:
             self.supervisor.add_source('base', needs_command_mode=False, stale_after_s=s.odom_timeout_s)
-            self.create_subscription(Odometry, topic_name('base_odom'), self._odom_cb,
-                                     qos_profile(topic_spec('base_odom').qos_kind))
+            self.odom_sub = PolledSubscription(self, Odometry, topic_name('base_odom'),
+                                               qos_profile(topic_spec('base_odom').qos_kind, depth=STATE_DEPTH))
             self.base_cmd = self.create_publisher(Twist, topic_name('base_cmd_vel'),
                                                   publisher_qos_profile(topic_spec('base_cmd_vel').qos_kind))
         self.holds = 0
@@ -102,19 +110,48 @@ class ControllerNode(Node):
                                             ('closure_reference', _pose_stamped()),
                                             ('closure_actual', _pose_stamped()),
                                             ('controller_errors', Float64MultiArray))}
+        self.state_msgs = _StateMessages(s.task_names, s.base1_frame)
         # one serialized command per arm, refilled every tick (the layout stays: see vm_msgs_py.serialized)
         self.cmd_msgs = {key: SerializedTemplate(float64_array_to_msg(np.zeros(arm.model.nq)), ['data'])
                          for key, arm in self.arms}
         self.zero = {key: msg.bytes() for key, msg in self.cmd_msgs.items()}
-        # the ticks keep wall time also under use_sim_time (the arms do): only stamps read the ROS clock
-        self.timer = self.create_timer(self.period_s, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        if s.realtime_priority:
-            # the executor thread runs the ticks (and the timer thread the executor starts inherits it)
-            refused = make_thread_realtime(s.realtime_priority)
-            if refused:
-                self.get_logger().warning(f'control ticks keep normal scheduling: {refused}')
         self.get_logger().info(f'{s.scenario.name}: {s.rate_hz:g} Hz, priority {s.priority}, '
                                f'closure reference from {"/base/odom" if s.use_odometry else "the scenario (fixed)"}')
+        self.failure: BaseException | None = None    # what ended the control loop (vm_msgs_py.node_runner)
+        self._stop_ticks = threading.Event()
+        self._ticks_thread = threading.Thread(target=self._run_ticks, name=TICKS_THREAD, daemon=True)
+        self._ticks_thread.start()
+
+    # ---- the control loop ----
+    def _run_ticks(self) -> None:
+        """A tick every period on the monotonic clock (wall time also under use_sim_time: the arms
+        keep it); a tick that comes late is not repeated, the next one is on the grid again."""
+        name_this_thread(TICKS_THREAD)
+        if self.setup.realtime_priority:
+            refused = make_thread_realtime(self.setup.realtime_priority)
+            if refused:
+                self.get_logger().warning(f'control ticks keep normal scheduling: {refused}')
+        period, stop, sleep, clock = self.period_s, self._stop_ticks, time.sleep, time.monotonic
+        deadline = clock()
+        try:
+            while not stop.is_set():
+                deadline += period
+                now = clock()
+                if deadline <= now:                # overran: skip to the next grid point
+                    deadline += math.ceil((now - deadline) / period) * period
+                sleep(deadline - now)
+                if not stop.is_set():
+                    self._tick()
+        except Exception as exc:  # noqa: BLE001 -- reported by the process's main thread, which exits 1
+            self.failure = exc
+            self.get_logger().fatal(f'control loop failed: {type(exc).__name__}: {exc}')
+            for key in self.cmd_pubs:
+                self.cmd_pubs[key].publish(self.zero[key])   # the bridges hold at once, not at their watchdog
+
+    def _stop_loop(self) -> None:
+        self._stop_ticks.set()
+        if self._ticks_thread.is_alive() and threading.current_thread() is not self._ticks_thread:
+            self._ticks_thread.join(timeout=2.0)
 
     # ---- inputs ----
     def _take_joint_states(self) -> None:
@@ -148,22 +185,29 @@ class ControllerNode(Node):
         self.fresh.add(key)
         self.supervisor.arrived(key, arrival_s)
 
-    def _status_cb(self, key: str):
+    def _take_status_and_odometry(self) -> None:
+        for key, sub in self.status_subs.items():
+            for got in iter(sub.take, None):
+                self._fri_status(key, got.msg)
+        if self.odom_sub is not None:
+            now_ns, mono_s = time.time_ns(), time.monotonic()
+            for got in iter(self.odom_sub.take, None):
+                self._odometry(got.msg, mono_s - got.age_s(now_ns))
+
+    def _fri_status(self, key: str, msg: DiagnosticArray) -> None:
         """The bridge's ``command_mode`` ('true' while the KRC is in CMD with drives on), else ``state``;
         an FRI ``quality`` below OK (BAD, UNACCEPTABLE) counts as out of command mode."""
-        def callback(msg: DiagnosticArray) -> None:
-            for status in msg.status:
-                values = {kv.key.lower(): kv.value.strip() for kv in status.values}
-                quality_ok = values.get('quality', 'OK').upper() not in _POOR_QUALITY
-                if 'command_mode' in values:
-                    self.supervisor.command_mode(key, values['command_mode'].lower() == 'true' and quality_ok)
-                    return
-                if 'state' in values:
-                    self.supervisor.command_mode(key, values['state'].upper() in _COMMAND_STATES and quality_ok)
-                    return
-        return callback
+        for status in msg.status:
+            values = {kv.key.lower(): kv.value.strip() for kv in status.values}
+            quality_ok = values.get('quality', 'OK').upper() not in _POOR_QUALITY
+            if 'command_mode' in values:
+                self.supervisor.command_mode(key, values['command_mode'].lower() == 'true' and quality_ok)
+                return
+            if 'state' in values:
+                self.supervisor.command_mode(key, values['state'].upper() in _COMMAND_STATES and quality_ok)
+                return
 
-    def _odom_cb(self, msg: Odometry) -> None:
+    def _odometry(self, msg: Odometry, arrival_s: float) -> None:
         try:
             T, twist = odometry_to_matrix_twist(msg)
         except VmMsgsError as exc:
@@ -171,9 +215,8 @@ class ControllerNode(Node):
             self.supervisor.rejected('base', f'bad odometry rejected: {exc}')
             self.get_logger().error(f'base: odometry rejected: {exc}', throttle_duration_sec=1.0)
             return
-        now = time.monotonic()
-        self.odom = (T, twist, now)
-        self.supervisor.arrived('base', now)
+        self.odom = (T, twist, arrival_s)
+        self.supervisor.arrived('base', arrival_s)
 
     # ---- the control cycle ----
     def _tick(self) -> None:
@@ -183,6 +226,7 @@ class ControllerNode(Node):
         dt = self.period_s if self.last_tick_s is None else min(max(now - self.last_tick_s, 0.2 * self.period_s),
                                                                  max(self.setup.loss_after_s, 5.0 * self.period_s))
         self.last_tick_s = now
+        self._take_status_and_odometry()
         self._take_joint_states()
         for key in self.q_pred.keys() - self.fresh:   # no new state: where the last commands took it
             self.q_pred[key] = self.q_pred[key] + self.dq_sent.get(key, 0.0) * dt
@@ -210,15 +254,19 @@ class ControllerNode(Node):
         for key, dq in (('arm1', st.dq1), ('arm2', st.dq2)):
             msg = self.cmd_msgs[key]
             msg.fill('data', dq)
-            self.cmd_pubs[key].publish(msg.bytes())
+            self._command(key, msg.bytes())
             self.dq_sent[key] = dq
         self.ticks += 1
         if self.ticks % self.setup.state_divider == 0:
             self._publish_state(st, T_ref)
 
+    def _command(self, key: str, data: bytes) -> None:
+        self.cmd_pubs[key].publish(data)
+        self.cmd_taps[key].add(data)
+
     def _hold(self, reason: str, changed: bool) -> None:
-        self.cmd_pubs['arm1'].publish(self.zero['arm1'])
-        self.cmd_pubs['arm2'].publish(self.zero['arm2'])
+        self._command('arm1', self.zero['arm1'])
+        self._command('arm2', self.zero['arm2'])
         self.dq_sent.clear()
         if self.base_cmd is not None and (changed or self.holds % self.setup.state_divider == 0):
             self.base_cmd.publish(Twist())        # the base waits for the arms
@@ -239,30 +287,65 @@ class ControllerNode(Node):
 
     def _publish_state(self, st, T_ref: np.ndarray) -> None:
         stamp_ns = self.get_clock().now().nanoseconds
-        names = self.setup.task_names
-        p = self.state_pubs
-        p['mechanism_reference'].publish(arrays_to_joint_state(names, st.x0_ref, stamp_ns=stamp_ns))
         q1, q2 = self.q['arm1'], self.q['arm2']   # measured: what the object really does
         x0_actual = self.controller.vr.mechanism.task_at(self.controller.measured_q0(q1, q2, T_ref))[0]
-        p['mechanism_actual'].publish(arrays_to_joint_state(names, x0_actual, stamp_ns=stamp_ns))
-        frame = self.setup.base1_frame
-        p['closure_reference'].publish(matrix_to_pose_stamped(T_ref, frame, stamp_ns))
-        p['closure_actual'].publish(matrix_to_pose_stamped(st.T_b1_b2, frame, stamp_ns))
         errors = [float(np.linalg.norm(st.x0_ref - x0_actual)), st.closure_error_m, st.closure_error_rad,
                   st.sigma_min, st.damping, self.step_s, float(self.supervisor.stops), float(self.rejected),
                   self.tau_s, float(self.supervisor.bridged_ticks), float(self.stale_states)]
-        p['controller_errors'].publish(float64_array_to_msg(np.array(errors), labels=('errors',)))
+        m, p = self.state_msgs, self.state_pubs
+        p['mechanism_reference'].publish(m.joints(m.mechanism_reference, st.x0_ref, stamp_ns))
+        p['mechanism_actual'].publish(m.joints(m.mechanism_actual, x0_actual, stamp_ns))
+        p['closure_reference'].publish(m.pose(m.closure_reference, T_ref, stamp_ns))
+        p['closure_actual'].publish(m.pose(m.closure_actual, st.T_b1_b2, stamp_ns))
+        m.errors.fill('data', errors)
+        p['controller_errors'].publish(m.errors.bytes())
 
 
     def destroy_node(self) -> None:
-        for sub in self.state_subs.values():
-            sub.destroy()
+        if hasattr(self, '_stop_ticks'):
+            self._stop_loop()
+        for tap in self.cmd_taps.values():
+            tap.flush()              # the recorder gets the last commands too
+        for sub in (*self.state_subs.values(), *self.status_subs.values(), self.odom_sub):
+            if sub is not None:
+                sub.destroy()
         super().destroy_node()
 
 
 def _pose_stamped():
     from geometry_msgs.msg import PoseStamped
     return PoseStamped
+
+
+_POSE_FIELDS = tuple(f'pose.{part}' for part in ('position.x', 'position.y', 'position.z', 'orientation.x',
+                                                 'orientation.y', 'orientation.z', 'orientation.w'))
+
+
+class _StateMessages:
+    """The node's state messages, serialized once and refilled (vm_msgs_py.serialized): five of them
+    every ``state_divider`` ticks cost a tenth of the tick's CPU when built and serialized anew."""
+
+    def __init__(self, task_names, frame_id: str) -> None:
+        zeros = np.zeros(len(task_names))
+        self.mechanism_reference, self.mechanism_actual = (
+            SerializedTemplate(arrays_to_joint_state(task_names, zeros), ('position',), stamp=True) for _ in range(2))
+        self.closure_reference, self.closure_actual = (
+            SerializedTemplate(matrix_to_pose_stamped(np.eye(4), frame_id), stamp=True, scalars=_POSE_FIELDS)
+            for _ in range(2))
+        self.errors = SerializedTemplate(float64_array_to_msg(np.zeros(len(CONTROLLER_ERROR_FIELDS)),
+                                                              labels=('errors',)), ('data',))
+
+    @staticmethod
+    def joints(template: SerializedTemplate, positions: np.ndarray, stamp_ns: int) -> bytes:
+        template.fill('position', positions)
+        template.stamp(stamp_ns)
+        return template.bytes()
+
+    @staticmethod
+    def pose(template: SerializedTemplate, T: np.ndarray, stamp_ns: int) -> bytes:
+        template.set_scalars((*T[:3, 3].tolist(), *rotation_to_quaternion(T)))
+        template.stamp(stamp_ns)
+        return template.bytes()
 
 
 def _controller_process() -> ControllerNode:
@@ -275,8 +358,13 @@ def _controller_process() -> ControllerNode:
     return node
 
 
+# the tick thread must not wait a default 5 ms for the GIL whenever the executor thread has work
+GIL_SWITCH_INTERVAL_S = 0.0005
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node(_controller_process, 'vm_controller', (VmError, VmMsgsError), args)
+    return run_node(_controller_process, 'vm_controller', (VmError, VmMsgsError), args,
+                    switch_interval_s=GIL_SWITCH_INTERVAL_S)
 
 
 if __name__ == '__main__':

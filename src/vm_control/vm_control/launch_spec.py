@@ -280,9 +280,39 @@ def record_command(spec: LaunchSpec, out_dir: str | pathlib.Path,
         cmd += ['--custom-data', f'vm.scenario={spec.scenario_path}', '--executor', spec.record.executor]
     if spec.record.topics:
         cmd += ['--topics', *spec.record.topics]
-    elif default and spec.arms and spec.arms != tuple(DEFAULT_ARMS):
+    if default and spec.arms and spec.arms != tuple(DEFAULT_ARMS):
         cmd += ['--arms', *spec.arms]
+    taps = tapped_topics(spec)
+    if default and taps:
+        cmd += ['--tap', *taps]
     return cmd
+
+
+# (package, executable) of the suite's nodes that publish recording taps (vm_msgs_py.tap), and
+# which of their topics: 'arm' the node's own namespace, 'arms' every arm of the scenario
+_TAPPING_NODES = {('vm_fri_mock', 'vm-fri-bridge'): ('joint_states', 'arm'),
+                  ('vm_control', 'vm-controller'): ('velocity_commands', 'arms')}
+
+
+def tapped_topics(spec: LaunchSpec) -> list[str]:
+    """The recorded topics that the launch's own nodes also publish in batches on a tap: vm-record
+    takes those instead (a tenth of the deliveries). Nodes with remappings are left alone."""
+    from vm_msgs_py.errors import VmMsgsError
+    from vm_msgs_py.topics import topic_name
+    out: list[str] = []
+    for node in spec.nodes:
+        tapping = _TAPPING_NODES.get((node.package, node.executable))
+        if tapping is None or node.remappings:
+            continue
+        key, which = tapping
+        arms = [(node.namespace or '').strip('/')] if which == 'arm' else list(spec.arms)
+        for arm in arms:
+            try:
+                out.append(topic_name(key, arm))
+            except VmMsgsError:    # no arm namespace, or a nested one: recorded directly
+                pass
+    wanted = set(spec.record.topics) if spec.record.topics else None
+    return [t for t in dict.fromkeys(out) if wanted is None or t in wanted]
 
 
 def launch_ros_node_kwargs(node: NodeSpec) -> dict[str, Any]:

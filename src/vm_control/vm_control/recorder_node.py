@@ -15,9 +15,15 @@ if every publisher is). A topic whose type has no Python module here (tf2_msgs w
 ROS 2 install) cannot be subscribed through rclpy: that is logged once per topic and recording
 goes on.
 
+Tapped topics (``--tap TOPIC``, which vm-launch passes for the 500 Hz streams its own bridges and
+controller publish): the recorder subscribes to the publisher's batches on ``TOPIC/_tap`` instead
+of to ``TOPIC`` (vm_msgs_py.tap: the same CDR bytes, a tenth of the deliveries) and writes each
+message as a message of ``TOPIC``. If a publisher of ``TOPIC`` is seen that publishes no tap (a
+test probe, a third-party driver), the recorder says so and records ``TOPIC`` directly from then on.
+
 Times: log_time = the middleware's receive timestamp, publish_time = the sender's source
 timestamp, both [ns since epoch] from the message info of each take (whatever ``--executor`` runs
-the recorder's timers).
+the recorder's timers); for a tapped topic both are the publisher's clock at the publish.
 
 Stopping: SIGINT or SIGTERM finish the bag (last chunk, summary, footer, metadata.yaml) and exit 0;
 after SIGKILL everything older than the flush interval (0.5 s) is still in the file. An
@@ -45,12 +51,14 @@ from vm_msgs_py.env import ensure_localhost_discovery
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.node_runner import split_ros_args
 from vm_msgs_py.polled import PolledSubscription
+from vm_msgs_py.tap import TAP_QOS, TAP_SUFFIX, TAP_TYPE, tap_topic, unpack_batch
 from vm_msgs_py.topics import DEFAULT_ARMS, QOS_KINDS, msg_class, resolve_topics
 
 from .bag import BagError, BagWriter
 
 RECORD_DEPTH = 1000  # subscription history: a backlog the recorder works off, not a loss
 DRAIN_PERIOD_S = 0.02  # [s] how often every subscription is worked off (1000 deep: 2 s at 500 Hz)
+UNCOVERED_POLLS = 2    # graph polls in a row that show a publisher without a tap before a topic is taken directly
 
 
 @dataclass
@@ -59,6 +67,7 @@ class _Sub:
     msg_type: str
     reliability: ReliabilityPolicy
     durability: DurabilityPolicy
+    tap_of: Optional[tuple[str, str]] = None   # (topic, its type) whose batches this subscription takes
 
 
 class Recorder(Node):
@@ -70,13 +79,14 @@ class Recorder(Node):
         record_all: record every topic in the graph (plus the table's, subscribed at once).
         drain_period_s: [s] how often the subscriptions are worked off.
         status: called with a progress line every ``status_period_s`` (0: never).
+        taps: table topics recorded from their publishers' taps (vm_msgs_py.tap) instead.
     """
 
     def __init__(self, bag: BagWriter, *, topics: Optional[Iterable[str]] = None,
                  record_all: bool = False, arms: Sequence[str] = DEFAULT_ARMS, ns: str = '',
                  include_hidden: bool = False, drain_period_s: float = DRAIN_PERIOD_S,
                  poll_period_s: float = 0.5, status_period_s: float = 2.0,
-                 status: Callable[[str], None] = print, **node_kwargs: Any) -> None:
+                 status: Callable[[str], None] = print, taps: Iterable[str] = (), **node_kwargs: Any) -> None:
         super().__init__('recorder', **node_kwargs)
         self.bag = bag
         self._include_hidden = include_hidden
@@ -86,7 +96,14 @@ class Recorder(Node):
         self._said: set[str] = set()
         self._started = time.monotonic()
         self.error: Optional[BagError] = None  # the bag's I/O error: recording has stopped
+        self.bad_batches = 0
         table = {name: spec for name, spec in resolve_topics(arms, ns)}
+        self._table = table
+        self._taps: dict[str, int] = {}        # tapped topic -> graph polls in a row with an untapped publisher
+        for name in map(_absolute, taps):
+            if name not in table:
+                raise ValueError(f'--tap {name}: not a topic of the table (vm_msgs_py.topics) for arms {list(arms)}')
+            self._taps[name] = 0
         if topics is not None:
             self._wanted: Optional[set[str]] = {_absolute(t) for t in topics}
             upfront = [n for n in table if n in self._wanted]
@@ -94,6 +111,10 @@ class Recorder(Node):
             self._wanted = None if record_all else set(table)
             upfront = list(table)
         for name in upfront:
+            if name in self._taps:
+                self._subscribe(tap_topic(name), TAP_TYPE, TAP_QOS.reliability, TAP_QOS.durability,
+                                tap_of=(name, table[name].msg_type))
+                continue
             kind = QOS_KINDS[table[name].qos_kind]
             self._subscribe(name, table[name].msg_type, kind.reliability, kind.durability)
         self.create_timer(drain_period_s, self.drain)
@@ -105,7 +126,7 @@ class Recorder(Node):
     # ---- subscriptions ----
 
     def _subscribe(self, name: str, msg_type: str, reliability: ReliabilityPolicy,
-                   durability: DurabilityPolicy) -> None:
+                   durability: DurabilityPolicy, tap_of: Optional[tuple[str, str]] = None) -> None:
         try:
             cls = msg_class(msg_type)
         except VmMsgsError as exc:
@@ -117,8 +138,9 @@ class Recorder(Node):
         # default two: every handler is in every wait set of the single-threaded executor
         events = SubscriptionEventCallbacks(incompatible_qos=self._incompatible_qos(name), use_default_callbacks=False)
         sub = PolledSubscription(self, cls, name, qos, raw=True, event_callbacks=events)
-        self._subs[name] = _Sub(sub, msg_type, reliability, durability)
-        self.get_logger().info(f"Subscribed to topic '{name}' ({msg_type}, "
+        self._subs[name] = _Sub(sub, msg_type, reliability, durability, tap_of)
+        what = f"the tap of '{tap_of[0]}'" if tap_of else f"topic '{name}'"
+        self.get_logger().info(f'Subscribed to {what} ({msg_type}, '
                                f'{reliability.short_key}, {durability.short_key})')
 
     def _incompatible_qos(self, name: str) -> Callable[..., None]:
@@ -134,8 +156,18 @@ class Recorder(Node):
     def _drain_one(self, name: str, sub: _Sub) -> int:
         n = 0
         while self.error is None and self._subs.get(name) is sub and (got := sub.subscription.take()) is not None:
-            self._record(name, sub.msg_type, got.msg, got.received_ns, got.source_ns)
-            n += 1
+            if sub.tap_of is None:
+                self._record(name, sub.msg_type, got.msg, got.received_ns, got.source_ns)
+                n += 1
+                continue
+            topic, msg_type = sub.tap_of
+            try:
+                for stamp_ns, data in unpack_batch(got.msg):
+                    self._record(topic, msg_type, data, stamp_ns, stamp_ns)
+                    n += 1
+            except VmMsgsError as exc:   # counted; what came before the fault is recorded
+                self.bad_batches += 1
+                self.get_logger().error(f'{name}: {exc} ({self.bad_batches} bad batches)', throttle_duration_sec=1.0)
         return n
 
     def _record(self, name: str, msg_type: str, data: bytes, log_ns: int, pub_ns: int) -> None:
@@ -152,13 +184,36 @@ class Recorder(Node):
             offered = [p.qos_profile for p in self.get_publishers_info_by_topic(name)
                        if p.topic_type == msg_type]
             try:
-                self.bag.add_topic(name, msg_type, offered or [self._subs[name].subscription
-                                                               .qos_profile])
+                self.bag.add_topic(name, msg_type, offered or [self._fallback_qos(name)])
             except VmMsgsError as exc:  # no .msg definition for the schema
                 self._drop(name, record_waiting=False)
                 self._refuse(name, f'cannot record {name}: {exc}')
                 return
         self.bag.write(name, data, log_ns, pub_ns)
+
+    def _fallback_qos(self, name: str) -> QoSProfile:
+        """The QoS written for a topic whose publishers are gone: its subscription's, or the table's."""
+        if name in self._subs:
+            return self._subs[name].subscription.qos_profile
+        kind = QOS_KINDS[self._table[name].qos_kind]
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH, reliability=kind.reliability,
+                          durability=kind.durability)
+
+    def _check_taps(self) -> None:
+        """A tapped topic with a publisher that has no tap is recorded directly from now on."""
+        for name, polls in list(self._taps.items()):
+            nodes = {(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(name)}
+            tapped = {(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(tap_topic(name))}
+            untapped = nodes - tapped
+            self._taps[name] = polls = polls + 1 if untapped else 0
+            if polls < UNCOVERED_POLLS:
+                continue
+            del self._taps[name]
+            who = ', '.join(sorted(f"{ns.rstrip('/')}/{n}" for ns, n in untapped))
+            self.get_logger().warning(f'{name}: published by {who} without a tap: recording it directly from now on')
+            self._drop(tap_topic(name))
+            kind = QOS_KINDS[self._table[name].qos_kind]
+            self._subscribe(name, self._table[name].msg_type, kind.reliability, kind.durability)
 
     def _poll(self) -> None:
         """Subscribe to topics that appeared; adapt to publishers a subscription cannot match."""
@@ -166,8 +221,10 @@ class Recorder(Node):
             self.error = self.bag.error  # the flusher met it
         if self.error is not None:
             return
+        self._check_taps()
         for name, types in self.get_topic_names_and_types():
-            if name in self._refused or (self._wanted is not None and name not in self._wanted):
+            if name in self._refused or name in self._taps or name.endswith('/' + TAP_SUFFIX) or \
+                    (self._wanted is not None and name not in self._wanted):
                 continue
             if not self._include_hidden and any(p.startswith('_') for p in name.split('/')):
                 continue
@@ -279,6 +336,9 @@ def _parser() -> argparse.ArgumentParser:
                    'table topics (default: %(default)s)')
     p.add_argument('--ns', default='', help='namespace prefix of the table topics')
     p.add_argument('--include-hidden-topics', action='store_true')
+    p.add_argument('--tap', nargs='+', default=[], metavar='T',
+                   help="table topics to record from their publishers' batches on T/_tap "
+                   '(vm_msgs_py.tap; vm-launch passes those of its own bridges and controller)')
     p.add_argument('--compression', choices=('zstd', 'lz4', 'none'), default='zstd',
                    help='MCAP chunk compression (default: %(default)s)')
     p.add_argument('--chunk-size', type=int, default=768 * 1024, metavar='BYTES')
@@ -325,7 +385,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         node = Recorder(bag, topics=args.topics, record_all=args.all, arms=args.arms,
                         ns=args.ns, include_hidden=args.include_hidden_topics,
                         poll_period_s=args.poll_period,
-                        status_period_s=args.status_period,
+                        status_period_s=args.status_period, taps=args.tap,
                         status=lambda line: print(line, flush=True))
         if args.executor == 'events':
             from rclpy.experimental.events_executor import EventsExecutor
@@ -343,6 +403,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except BagError as exc:
         print(f'vm-record: {exc}', file=sys.stderr)
         code = 1
+    except ValueError as exc:    # a bad --tap
+        print(f'vm-record: {exc}', file=sys.stderr)
+        code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -5,8 +5,11 @@ a loss: a non-real-time host delays a sample now and then, and holding the arms 
 base drives on is what costs the closure. So an arm's state is *late* after ``stale_cycles``
 periods without one (the node then bridges the gap with the state predicted from what it
 commanded; :attr:`Decision.bridged` names the late ones), and *lost* only after ``loss_after_s``
-(default 50 ms, the bridges' command watchdog) -- measured both in controller ticks AND in wall
-time, so that neither a stalled executor nor a burst of catch-up ticks fakes a loss. Other sources,
+(default 50 ms, the bridges' command watchdog) of wall time, once ``stale_cycles`` ticks in a row
+have seen no state: a controller whose process stalled gets the states that came meanwhile
+(received by its middleware threads) in the ticks after it resumes, and its first tick back does
+not call them lost; ticks that come slowly (a starved controller) do not delay a loss beyond
+those few ticks either. Other sources,
 like the base odometry, have their own timeout. A lost arm, a rejected message, an arm out of
 command mode or with an FRI quality below OK (or the base odometry lost, where one is used) stops
 both arms at once; a rejected message always stops them for at least one tick, even when a good
@@ -77,7 +80,7 @@ class SafetySupervisor:
         lost after ``loss_after_s``; another source is lost after its ``stale_after_s``."""
         late_s = self.stale_cycles * self.period_s
         after_s = max(self.loss_after_s, late_s) if stale_after_s is None else stale_after_s
-        ticks = max(self.stale_cycles, round(after_s / self.period_s))
+        ticks = self.stale_cycles
         self.sources[name] = SourceState(name, ticks, after_s, late_s if stale_after_s is None else float('inf'),
                                          in_command_mode=None if needs_command_mode else True)
 

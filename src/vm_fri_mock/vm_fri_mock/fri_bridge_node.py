@@ -41,7 +41,8 @@ from rclpy.node import Node
 from vm_msgs_py.conversions import msg_to_float64_array
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.polled import PolledSubscription
-from vm_msgs_py.serialized import SerializedTemplate
+from vm_msgs_py.serialized import SerializedTemplate, serialize_exact
+from vm_msgs_py.tap import TapWriter
 from vm_msgs_py.params import declare
 from vm_msgs_py.realtime import realtime_rest_of_process
 from vm_msgs_py.errors import VmMsgsError
@@ -182,6 +183,8 @@ class FriBridgeNode(Node):
     def destroy_node(self) -> None:
         if hasattr(self, 'remote'):
             self.remote.stop()   # the FRI thread publishes: stop it before the publishers go
+        if hasattr(self, 'msgs'):
+            self.msgs.joints_tap.flush()   # the recorder gets the last joint states too
         if hasattr(self, 'commands'):
             self.commands.destroy()
         super().destroy_node()
@@ -204,6 +207,7 @@ class _Messages:
         self.wrench = msg_class('geometry_msgs/msg/WrenchStamped')()
         self.wrench.header.frame_id = node.wrench_frame
         self.status_name = node.get_fully_qualified_name()
+        self.joints_tap = TapWriter(node, 'joint_states')   # the recorder's copy, in batches
         self.every, self.count = node.external_every, 0
 
     def publish_cycle(self, cycle: Cycle) -> None:
@@ -217,11 +221,13 @@ class _Messages:
             cdr.fill('position', data.msr_jnt_pos)
             cdr.fill('velocity', cycle.dq_msr)
             cdr.fill('effort', data.msr_jnt_trq)
-            self.pubs['joint_states'].publish(cdr.bytes())
+            sent = cdr.bytes()
         else:
             js.position, js.effort, js.velocity = \
                 _doubles(data.msr_jnt_pos), _doubles(data.msr_jnt_trq), _doubles(_EMPTY)
-            self.pubs['joint_states'].publish(js)
+            sent = serialize_exact(js)   # the first sample of a run: no velocity yet
+        self.pubs['joint_states'].publish(sent)
+        self.joints_tap.add(sent)
         self.count += 1
         if self.count < self.every:
             return

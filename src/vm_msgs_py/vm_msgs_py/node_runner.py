@@ -41,12 +41,14 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
 
 
 def spin(node: Node, stop: threading.Event | None = None) -> None:
-    """Spin one node on an EventsExecutor until ``stop`` is set or its context shuts down."""
+    """Spin one node on an EventsExecutor until ``stop`` is set, its context shuts down or a thread
+    of its own reports a ``failure`` (an attribute the node may set)."""
     from rclpy.experimental.events_executor import EventsExecutor
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     try:
-        while node.context.ok() and not (stop is not None and stop.is_set()):
+        while node.context.ok() and not (stop is not None and stop.is_set()) \
+                and getattr(node, 'failure', None) is None:
             executor.spin_once(timeout_sec=0.1)
     finally:
         executor.shutdown()
@@ -54,7 +56,8 @@ def spin(node: Node, stop: threading.Event | None = None) -> None:
 
 def run_node(make_node: Callable[[], Node], name: str, config_errors: Sequence[type[BaseException]] = (),
              args: list[str] | None = None, switch_interval_s: float | None = None) -> int:
-    """Build the node with ``make_node()`` and spin it; 0 on a clean stop, 2 on a bad configuration.
+    """Build the node with ``make_node()`` and spin it; 0 on a clean stop, 2 on a bad configuration,
+    1 when a thread of the node failed (``node.failure``, logged by the node).
 
     ``switch_interval_s`` shortens the GIL switch interval for nodes with a real-time thread
     (the FRI answer path must not wait 5 ms for the executor thread to yield).
@@ -70,6 +73,8 @@ def run_node(make_node: Callable[[], Node], name: str, config_errors: Sequence[t
     try:
         node = make_node()
         spin(node, stop)
+        if getattr(node, 'failure', None) is not None:
+            return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterException, *config_errors) as err:

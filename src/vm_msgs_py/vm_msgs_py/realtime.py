@@ -8,7 +8,19 @@ else). Needs root or CAP_SYS_NICE; without it the thread runs as before and the 
 
 from __future__ import annotations
 
+import ctypes
 import os
+
+_PR_SET_NAME = 15
+
+
+def name_this_thread(name: str) -> None:
+    """Give the calling OS thread a name (``/proc/<pid>/task/<tid>/comm``, top -H, py-spy): per-thread
+    CPU accounting finds the cyclic threads by it. Linux keeps 15 bytes; elsewhere nothing happens."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_NAME, name.encode()[:15], 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
 
 
 def make_thread_realtime(priority: int) -> str | None:

@@ -18,11 +18,32 @@ import struct
 from typing import Any, Sequence
 
 import numpy as np
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from vm_msgs_py.errors import ShapeError
 
-__all__ = ['SerializedTemplate']
+__all__ = ['SerializedTemplate', 'serialize_exact']
+
+_SIZE_SLACK = 8      # [bytes] rclpy's serialize_message may append up to one alignment of undefined bytes
+
+
+def serialize_exact(msg: Any) -> bytes:
+    """The CDR bytes of ``msg`` and nothing after them.
+
+    Why: ``rclpy.serialization.serialize_message`` returns a buffer of the *estimated* size, which for
+    some layouts (a JointState with an empty ``velocity`` before a filled ``effort``) ends in up to 8
+    undefined bytes; the DDS path publishes the exact length, and bag readers (rosbags) refuse more
+    than 3 trailing bytes. The exact length is the shortest prefix rclpy itself can deserialize.
+    """
+    data = serialize_message(msg)
+    cls = type(msg)
+    for n in range(max(4, len(data) - _SIZE_SLACK), len(data)):
+        try:
+            deserialize_message(data[:n], cls)
+        except Exception:   # noqa: BLE001 -- rclpy raises RMWError (or _rclpy errors) for a short buffer
+            continue
+        return data[:n]
+    return data
 
 _STAMP_SEC, _STAMP_NANOSEC = 0x5EC0_A1B2, 0x3C4D_5E6F      # markers: no real stamp is both of these
 
@@ -55,7 +76,7 @@ class SerializedTemplate:
         if stamp:
             stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             msg.header.stamp.sec, msg.header.stamp.nanosec = _STAMP_SEC, _STAMP_NANOSEC
-        data = bytearray(serialize_message(msg))
+        data = bytearray(serialize_exact(msg))
         little = data[1] == 1          # encapsulation: 0x0001 CDR little endian, 0x0000 big endian
         self._endian = '<' if little else '>'
         self._offsets: dict[str, tuple[int, int]] = {}
