@@ -39,6 +39,7 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISC
 REPO = pathlib.Path(__file__).resolve().parents[1]
 SCENARIO = REPO / 'config' / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
 TICK_S = 1.0 / os.sysconf('SC_CLK_TCK')
+FADE_IN_DONE_S = 2.0      # [s] of trajectory time: the commands' fade-in (resume_ramp_s) is over
 sys.path.insert(0, str(REPO / 'bench'))
 
 
@@ -194,7 +195,7 @@ def bag_figures(bag: pathlib.Path, plots: pathlib.Path) -> dict:
         out['rejected_inputs'] = int(rows[-1, fields.index('rejected_inputs')])
         if rows.shape[1] > fields.index('trajectory_time'):
             tau = rows[:, fields.index('trajectory_time')]
-            moving = tau > 0.0
+            moving = tau > FADE_IN_DONE_S     # the fade-in advances the trajectory slower by design
             if moving.sum() > 10:
                 tm, taum = t[moving], tau[moving]
                 out['trajectory_vs_wall'] = (taum[-1] - taum[0]) / (tm[-1] - tm[0])
@@ -209,6 +210,8 @@ def main() -> int:
     ap.add_argument('--seconds', type=float, default=60.0, help='[s] main job duration (default 60)')
     ap.add_argument('--idle-seconds', type=float, default=20.0, help='[s] machine-alone measurement (0: skip)')
     ap.add_argument('--keep', type=pathlib.Path, default=None, help='run directory to keep (default: a temp dir)')
+    ap.add_argument('--set', action='append', default=[], metavar='NODE.PARAM:=VALUE',
+                    help='passed to vm-launch --set (repeatable), to measure a variant')
     ap.add_argument('--threads', action='store_true', help='also print each process\'s threads (CPU, runnable-wait)')
     args = ap.parse_args()
 
@@ -220,7 +223,7 @@ def main() -> int:
               f"{idle['rclpy_timer_hz']:.0f} Hz; bare Python loop {idle['python_mloops_per_s']:.1f} M/s", flush=True)
     run_dir = args.keep or pathlib.Path(tempfile.mkdtemp(prefix='vm-main-job-')) / 'run'
     launch = [str(REPO / '.venv' / 'bin' / 'vm-launch'), str(SCENARIO), '--duration', f'{args.seconds:g}',
-              '--record', str(run_dir)]
+              '--record', str(run_dir), *(x for item in args.set for x in ('--set', item))]
     print(f'[main_job] {" ".join(launch)}', flush=True)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     log = run_dir.parent / f"{run_dir.name}.log"
@@ -268,7 +271,7 @@ def main() -> int:
             f"{f['worst_quality_in_command_mode']}", '100 %, 0, >= OK')
     row('safety stops', f"{fig.get('safety_stops')} (bridged ticks {fig.get('bridged_ticks')})", '0')
     if 'trajectory_vs_wall' in fig:
-        row('trajectory time vs wall clock', f"{100 * (fig['trajectory_vs_wall'] - 1):+.2f} %", 'within 1 %')
+        row(f'trajectory time vs wall clock (from trajectory time {FADE_IN_DONE_S:g} s)', f"{100 * (fig['trajectory_vs_wall'] - 1):+.2f} %", 'within 1 %')
     if 'grasp_samples' in m:
         row('grasp of arm 2 off the commanded circle, every joint state',
             f"RMS {m['grasp_position_rms_m'] * 1e3:.3f} mm, max {m['grasp_position_max_m'] * 1e3:.3f} mm "

@@ -77,5 +77,8 @@ launch:
     - name: vm_controller
       package: vm_control
       executable: vm-controller
-      parameters: {scenario_file: $(scenario)}
+      # SCHED_FIFO ticks between the KRC mock (60) and the bridges' answer path (50) above and the
+      # bridges' other threads (45) below: measured, at normal priority 12 % of the ticks came too
+      # late for their 2 ms slot (441 commands/s), at 48: 481/s, no FRI drops (ignored without root)
+      parameters: {scenario_file: $(scenario), realtime_priority: 48}
       required: true

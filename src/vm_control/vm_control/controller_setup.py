@@ -36,7 +36,7 @@ class ControllerSetup:
     use_odometry: bool
     odom_timeout_s: float
     state_divider: int
-    realtime_priority: int         # SCHED_FIFO priority of the executor thread (0: normal scheduling)
+    realtime_priority: int         # SCHED_FIFO priority of the tick thread (0: normal scheduling)
     base1_frame: str
     task_names: list[str]
     _frames_cache: tuple | None = None

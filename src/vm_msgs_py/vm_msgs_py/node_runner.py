@@ -10,6 +10,7 @@ one log line and exit code 2, never a traceback.
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 import threading
@@ -72,6 +73,10 @@ def run_node(make_node: Callable[[], Node], name: str, config_errors: Sequence[t
     node = None
     try:
         node = make_node()
+        # what start-up built (modules, models, the node) is kept out of every later collection: a
+        # full collection over it pauses the process for tens of ms, which a 2 ms cycle cannot absorb
+        gc.collect()
+        gc.freeze()
         spin(node, stop)
         if getattr(node, 'failure', None) is not None:
             return 1
