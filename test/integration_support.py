@@ -35,7 +35,8 @@ NODE_CLASSES = {'vm-fri-mock': 'vm_fri_mock.krc_mock_node:KrcMockNode',
                 'vm-base-mock': 'vm_fri_mock.base_mock_node:BaseMockNode',
                 'vm-controller': 'vm_control.controller_node:ControllerNode'}
 # /vm_controller/errors: CONTROLLER_ERROR_FIELDS
-TASK, CLOSURE_M, CLOSURE_RAD, SIGMA, DAMPING, STEP_S, STOPS, REJECTED, TRAJECTORY_S, BRIDGED, STALE = range(11)
+(TASK, CLOSURE_M, CLOSURE_RAD, SIGMA, DAMPING, STEP_S, STOPS, REJECTED, TRAJECTORY_S, BRIDGED, STALE, STAMP1,
+ STAMP2) = range(13)
 
 
 def free_udp_ports(n: int = 2) -> list[int]:

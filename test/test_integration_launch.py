@@ -22,7 +22,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from integration_support import (CLOSURE_M, CLOSURE_RAD, STOPS, TASK, SCENARIOS, Probe, cli_sets, free_udp_ports,
+from integration_support import (CLOSURE_M, CLOSURE_RAD, STAMP1, STAMP2, STOPS, TASK, TRAJECTORY_S, SCENARIOS, Probe, cli_sets, free_udp_ports,
                                  port_sets, rms)
 from node_fixtures import LAUNCH_TIMEOUT_MARGIN_S, vm_launch_command, wait_for
 from vm_control import launch_spec
@@ -35,10 +35,8 @@ SCENARIO = 'sim_lwr_pa10_mobile'
 DURATION_S = 15.0
 RATE_HZ = 500.0
 MIN_RATE_FRACTION = {'joint_states': 0.5,        # the bridges: one per FRI measurement (2 ms)
-                     'velocity_commands': 0.2}   # the controller's timer: 36-88 % of 500 Hz in this machine's
-                                                 # 60 s main jobs on one day (a sanity floor, not a target:
-                                                 # bench/machine_stalls.py and the run summary measure it)
-ALIGN_BEFORE, ALIGN_AFTER = 3, 1   # joint-state samples around a tick (recorder times) the controller may have used
+                     'velocity_commands': 0.5}   # the controller: one per tick (a sanity floor for a busy
+                                                 # machine, not a target: bench/main_job.py measures it)
 BIN = Path(sys.executable).parent
 PER_ARM = ('joint_states', 'velocity_commands', 'fri_status', 'external_joint_torques', 'external_wrench')
 CONTROLLER = ('mechanism_reference', 'mechanism_actual', 'closure_reference', 'closure_actual', 'controller_errors')
@@ -116,62 +114,56 @@ def test_bag_holds_the_suites_topics_at_sane_rates(recorded):
 
 
 def test_errors_recomputed_from_the_joint_states_agree_with_the_controllers(recorded):
+    """Every error row names (by header stamp) the measured states it was computed from; those states
+    are in the bag, and the task error recomputed from them is the published one."""
     sc = load_scenario(SCENARIOS[SCENARIO])
     vr, controller = sc.virtual_robot, sc.make_controller()
-    errors = recorded[topic_name('controller_errors')][1]
+    errors = [np.asarray(row.data, dtype=float) for _, row in recorded[topic_name('controller_errors')][1]]
     refs = recorded[topic_name('closure_reference')][1]
     actuals = recorded[topic_name('closure_actual')][1]
     tasks = recorded[topic_name('mechanism_reference')][1]
-    t_ref, t_act, t_task = (np.array([t for t, _ in s], dtype=np.int64) for s in (refs, actuals, tasks))
-    joints = {arm: recorded[topic_name('joint_states', arm)][1] for arm in ('arm1', 'arm2')}
-    t_js = {arm: np.array([t for t, _ in s], dtype=np.int64) for arm, s in joints.items()}
+    # one of each per state tick, reliable: nothing lost, so the k-th of each belong together
+    assert len(errors) == len(refs) == len(actuals) == len(tasks) > 100, (len(errors), len(refs), len(tasks))
+    states_of = {arm: StampIndex([m for _, m in recorded[topic_name('joint_states', arm)][1]]) for arm in ('arm1', 'arm2')}
     published, recomputed = [], []
     q0 = sc.q0_init.copy()
-    for t_e, row in errors:
-        i_ref, i_act, i_task = (int(np.searchsorted(t, t_e, side='right')) - 1 for t in (t_ref, t_act, t_task))
-        tick_ns = t_ref[i_ref]                            # the tick's state messages went out just before the row
-        if min(i_ref, i_act, i_task) < 0 or t_e - tick_ns > 5_000_000 or abs(t_task[i_task] - tick_ns) > 5_000_000:
-            continue
-        i1, i2 = (int(np.searchsorted(t_js[a], tick_ns, side='right')) - 1 for a in ('arm1', 'arm2'))
-        if min(i1, i2) < ALIGN_BEFORE or max(i1 - len(t_js['arm1']), i2 - len(t_js['arm2'])) >= -ALIGN_AFTER:
-            continue
-        T_ref = pose_matrix(refs[i_ref][1].pose)
-        T_act = pose_matrix(actuals[i_act][1].pose)
-        x0_ref = np.asarray(tasks[i_task][1].position, dtype=float)
-        task_published = float(row.data[TASK])
-        # the recorder received the states and the tick's messages at its own times: the controller used
-        # one of the states around the tick (a stall shifts them by a few samples), the one that agrees
-        best = None
-        for k in range(-ALIGN_BEFORE, ALIGN_AFTER + 1):
-            q1 = np.asarray(joints['arm1'][i1 + k][1].position, dtype=float)
-            q2 = np.asarray(joints['arm2'][i2 + k][1].position, dtype=float)
-            q0_k = controller.measured_q0(q1, q2, T_ref, q0)
-            x0 = vr.mechanism.task_at(q0_k)[0]
-            miss = abs(np.linalg.norm(x0_ref - x0) - task_published)
-            if best is None or miss < best[0]:
-                best = (miss, q1, q2, q0_k, x0)
-        _, q1, q2, q0, x0 = best
+    for row, (_, ref), (_, act), (_, task) in zip(errors, refs, actuals, tasks):
+        states = [states_of[arm].at(row[stamp]) for arm, stamp in (('arm1', STAMP1), ('arm2', STAMP2))]
+        assert all(states), f'the states of the row at trajectory time {row[TRAJECTORY_S]:.3f} s are not in the bag'
+        q1, q2 = (np.asarray(m.position, dtype=float) for m in states)
+        T_ref, T_act = pose_matrix(ref.pose), pose_matrix(act.pose)
+        q0 = controller.measured_q0(q1, q2, T_ref, q0)
+        x0 = vr.mechanism.task_at(q0)[0]
         R_fk = vr.fk(vr.join(q1, q0, q2))[:3, :3]         # orientation of the chain from the joint states alone
         e_o = orientation_error(T_ref[:3, :3], R_fk)
-        recomputed.append((np.linalg.norm(x0_ref - x0), np.linalg.norm(T_ref[:3, 3] - T_act[:3, 3]),
-                           2.0 * np.arcsin(min(np.linalg.norm(e_o) / 2.0, 1.0))))
-        published.append(np.asarray(row.data, dtype=float)[[TASK, CLOSURE_M, CLOSURE_RAD, STOPS]])
-    published, recomputed = np.array(published), np.array(recomputed)
-    n = len(published)
-    assert n >= 0.5 * len(errors) and n > 100, f'matched {n} of {len(errors)} error rows'
-    settle = slice(int(0.1 * n), None)                    # after the start-up transient
-    pub, rec = published[settle], recomputed[settle]
-    diff = np.abs(pub[:, :3] - rec)
-    print(f'\n[errors] {n} rows matched; task RMS published {rms(pub[:, 0]) * 1e3:.3f} mm / recomputed '
-          f'{rms(rec[:, 0]) * 1e3:.3f} mm, max {pub[:, 0].max() * 1e3:.3f} / {rec[:, 0].max() * 1e3:.3f} mm; closure '
-          f'max {pub[:, 1].max() * 1e3:.3f} / {rec[:, 1].max() * 1e3:.3f} mm, {pub[:, 2].max():.3g} / '
-          f'{rec[:, 2].max():.3g} rad; median |difference| task {np.median(diff[:, 0]) * 1e3:.4f} mm, closure '
-          f'{np.median(diff[:, 1]) * 1e3:.4f} mm, {np.median(diff[:, 2]):.3g} rad; safety stops {pub[-1, 3]:g}')
-    # the state the controller used is among those matched: equal but for rounding and measured_q0's
-    # closure iteration; the RMS over the run in a loose band
-    assert np.median(diff[:, 0]) <= 2e-5 and abs(rms(pub[:, 0]) - rms(rec[:, 0])) <= 0.3e-3 + 0.2 * rms(pub[:, 0])
-    assert np.median(diff[:, 1]) <= 1e-6                  # the same two poses: equal but for rounding
-    assert np.median(diff[:, 2]) <= 2e-4 and abs(rec[:, 2].max() - pub[:, 2].max()) <= 2e-3 + 0.2 * pub[:, 2].max()
+        recomputed.append((np.linalg.norm(np.asarray(task.position, dtype=float) - x0),
+                           np.linalg.norm(T_ref[:3, 3] - T_act[:3, 3]), 2.0 * np.arcsin(min(np.linalg.norm(e_o) / 2.0, 1.0))))
+        published.append(row[[TASK, CLOSURE_M, CLOSURE_RAD]])
+    pub, rec = np.array(published), np.array(recomputed)
+    diff = np.abs(pub - rec)
+    print(f'\n[errors] {len(pub)} rows, each from states in the bag; task RMS published {rms(pub[:, 0]) * 1e3:.3f} mm / '
+          f'recomputed {rms(rec[:, 0]) * 1e3:.3f} mm; max |difference| task {diff[:, 0].max() * 1e3:.5f} mm, closure '
+          f'{diff[:, 1].max() * 1e3:.5f} mm, orientation median {np.median(diff[:, 2]):.3g} rad')
+    assert diff[:, 0].max() <= 1e-6                       # the same states: equal but for measured_q0's iteration
+    assert diff[:, 1].max() <= 1e-6                       # the same two poses: equal but for rounding
+    # the published orientation error is the step's, on the predicted state when a state came late
+    assert np.median(diff[:, 2]) <= 2e-4
+
+
+class StampIndex:
+    """Messages looked up by header stamp."""
+
+    def __init__(self, messages: list) -> None:
+        stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in messages], dtype=np.int64)
+        order = np.argsort(stamps, kind='stable')
+        self.stamps, self.messages = stamps[order], [messages[i] for i in order]
+
+    def at(self, stamp_s: float):
+        """The message stamped within 1 us of ``stamp_s`` (float seconds keep ~0.2 us of an epoch stamp), or None."""
+        target = stamp_s * 1e9
+        i = int(np.searchsorted(self.stamps, target))
+        near = [j for j in (i - 1, i) if 0 <= j < len(self.stamps) and abs(self.stamps[j] - target) < 1_000]
+        return self.messages[near[0]] if near else None
 
 
 def test_replayed_inputs_drive_a_fresh_controller(launched, ros_context, spin_nodes, tmp_path):

@@ -52,18 +52,21 @@ launch:
     # Measured against the mock's arm model at 1000 Nm/rad instead: twice the closure error in steady
     # motion (0.26 against 0.12 mm), and 0.30 s instead of 0.18 s to get back within 2 mm after a 0.1 s
     # hold while the base drove on; the in-process test's task RMS 0.42-0.61 against 0.20-0.36 mm.
+    # external_decimation 25: the estimated external torques and wrench at 20 Hz (nothing in this
+    # scenario reacts to them: no compliance, no push); at 100 Hz their 400 deliveries a second cost
+    # about 4 % of a core at the per-message costs measured here (publish and the recorder's take)
     - name: fri_bridge
       namespace: arm1
       package: vm_fri_mock
       executable: vm-fri-bridge
       params_file: ../params/fri_bridge.yaml
-      parameters: {port: 49938, external_decimation: 5, realtime_priority: 50, jnt_stiffness: [5000.0]}
+      parameters: {port: 49938, external_decimation: 25, realtime_priority: 50, jnt_stiffness: [5000.0]}
     - name: fri_bridge
       namespace: arm2
       package: vm_fri_mock
       executable: vm-fri-bridge
       params_file: ../params/fri_bridge.yaml
-      parameters: {port: 49939, external_decimation: 5, realtime_priority: 50, jnt_stiffness: [5000.0], limits: {robot: pa10}, joint_names: [s1, s2, s3, e1, e2, w1, w2]}
+      parameters: {port: 49939, external_decimation: 25, realtime_priority: 50, jnt_stiffness: [5000.0], limits: {robot: pa10}, joint_names: [s1, s2, s3, e1, e2, w1, w2]}
     - name: base_mock
       package: vm_fri_mock
       executable: vm-base-mock

@@ -66,6 +66,7 @@ class ControllerNode(Node):
                                            closure_ramp_s=s.closure_ramp_s, loss_after_s=s.loss_after_s)
         self.q = {}                   # the newest measured state of each arm [rad]
         self.q_pred = {}              # ... advanced by the commands sent since it arrived [rad]
+        self.q_stamp_s = {'arm1': 0.0, 'arm2': 0.0}   # header stamp of each newest measured state [s]
         self.fresh: set[str] = set()  # arms whose state arrived since the last tick
         self.dq_sent = {}             # the last command of each arm [rad/s]
         self.rejected = 0             # joint states / odometry refused: malformed, non-finite, implausible
@@ -182,6 +183,7 @@ class ControllerNode(Node):
             self.get_logger().error(f'{key}: joint state not taken as fresh: {problem}', throttle_duration_sec=1.0)
             return
         self.q[key] = self.q_pred[key] = q
+        self.q_stamp_s[key] = clock_s if stamp_s is None else stamp_s
         self.fresh.add(key)
         self.supervisor.arrived(key, arrival_s)
 
@@ -291,7 +293,8 @@ class ControllerNode(Node):
         x0_actual = self.controller.vr.mechanism.task_at(self.controller.measured_q0(q1, q2, T_ref))[0]
         errors = [float(np.linalg.norm(st.x0_ref - x0_actual)), st.closure_error_m, st.closure_error_rad,
                   st.sigma_min, st.damping, self.step_s, float(self.supervisor.stops), float(self.rejected),
-                  self.tau_s, float(self.supervisor.bridged_ticks), float(self.stale_states)]
+                  self.tau_s, float(self.supervisor.bridged_ticks), float(self.stale_states),
+                  self.q_stamp_s['arm1'], self.q_stamp_s['arm2']]
         m, p = self.state_msgs, self.state_pubs
         p['mechanism_reference'].publish(m.joints(m.mechanism_reference, st.x0_ref, stamp_ns))
         p['mechanism_actual'].publish(m.joints(m.mechanism_actual, x0_actual, stamp_ns))
@@ -305,7 +308,7 @@ class ControllerNode(Node):
         if hasattr(self, '_stop_ticks'):
             self._stop_loop()
         for tap in self.cmd_taps.values():
-            tap.flush()              # the recorder gets the last commands too
+            tap.close()              # the recorder gets the last commands too
         for sub in (*self.state_subs.values(), *self.status_subs.values(), self.odom_sub):
             if sub is not None:
                 sub.destroy()

@@ -184,7 +184,7 @@ class FriBridgeNode(Node):
         if hasattr(self, 'remote'):
             self.remote.stop()   # the FRI thread publishes: stop it before the publishers go
         if hasattr(self, 'msgs'):
-            self.msgs.joints_tap.flush()   # the recorder gets the last joint states too
+            self.msgs.joints_tap.close()   # the recorder gets the last joint states too
         if hasattr(self, 'commands'):
             self.commands.destroy()
         super().destroy_node()

@@ -27,6 +27,7 @@ import threading
 import time
 from typing import Iterator
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -97,7 +98,7 @@ class TapWriter:
     """Collects what a publisher of ``topic`` publishes and publishes it in batches on its tap.
 
     :meth:`add` is called by the one thread that publishes the stream, right after each publish;
-    :meth:`flush` (also called by ``destroy``) by anyone. A batch goes out every ``every`` messages,
+    :meth:`flush` (and :meth:`close`, at a stop) by anyone. A batch goes out every ``every`` messages,
     or at the next message once the oldest waiting is ``max_age_s`` old.
     """
 
@@ -130,7 +131,8 @@ class TapWriter:
         self.publisher.publish(pack_batch(items))
         self.batches += 1
 
-    def destroy(self, node: Node) -> None:
-        """Flush, then destroy the tap's publisher."""
+    def close(self, timeout_s: float = 1.0) -> bool:
+        """Flush and wait until the recorders have the last batch (a process that exits right after a
+        publish may take it with it); False if they did not acknowledge it within ``timeout_s``."""
         self.flush()
-        node.destroy_publisher(self.publisher)
+        return self.publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))

@@ -120,6 +120,8 @@ CONTROLLER_ERROR_FIELDS: tuple[tuple[str, str], ...] = (
     ('trajectory_time', 's'),
     ('bridged_ticks', '1'),
     ('stale_states', '1'),
+    ('arm1_state_stamp', 's'),     # header stamp of the measured state the row is computed from (0: none yet)
+    ('arm2_state_stamp', 's'),
 )
 
 _ARM = 'FRI bridge (vm_fri_mock, one per arm)'
