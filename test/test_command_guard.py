@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from vm_fri_mock.bridge import BridgeConfigError, BridgeError, CommandGuard, CommandRejectedError, check_velocity
-from vm_fri_mock.bridge.command_guard import robot_limits
+from vm_fri_mock.bridge.command_guard import IMPOSSIBLE_BEYOND_RAD, robot_limits
 from vm_fri_mock.errors import FriError
 
 N = 7
@@ -52,8 +52,9 @@ def test_position_stops_exactly_at_the_limit():
 
 
 def test_outside_the_limits_no_jump_back_only_inwards():
+    """Just outside (where an arm can be: the margin band, a tracking error), back inwards at dq_max."""
     g = guard()
-    outside = Q_MAX + 0.3
+    outside = Q_MAX + 0.5 * IMPOSSIBLE_BEYOND_RAD
     g.sync(outside)
     np.testing.assert_array_equal(g.step(np.full(N, 1.0), 0.0, DT), outside)   # further out: refused
     q = g.step(np.full(N, -100.0), 0.0, DT)                                     # inwards: at dq_max
@@ -90,7 +91,8 @@ def test_step_before_sync_raises():
 
 
 @settings(max_examples=300, deadline=None)
-@given(q0=st.lists(st.floats(-3.0, 3.0), min_size=N, max_size=N),
+@given(q0=st.lists(st.floats(-1.0, 1.0), min_size=N, max_size=N).map(
+           lambda u: (0.5 * (Q_MIN + Q_MAX) + np.array(u) * (0.5 * (Q_MAX - Q_MIN) + IMPOSSIBLE_BEYOND_RAD)).tolist()),
        dqs=st.lists(st.lists(st.floats(-1e6, 1e6), min_size=N, max_size=N), min_size=1, max_size=20),
        dt=st.floats(1e-3, 0.1))
 def test_never_a_jump_and_never_further_outside(q0, dqs, dt):
@@ -144,3 +146,17 @@ def test_default_limits_are_the_lwr4_urdf_with_margin():
         robot_limits('no_such_arm')
     with pytest.raises(BridgeConfigError, match='limits.velocity_scale'):
         robot_limits('lwr4', 0.0, 1.5)
+
+
+@settings(max_examples=200, deadline=None)
+@given(beyond=st.lists(st.floats(IMPOSSIBLE_BEYOND_RAD * 1.01, 1e30), min_size=N, max_size=N),
+       side=st.lists(st.sampled_from([-1.0, 1.0]), min_size=N, max_size=N),
+       dq=st.lists(st.floats(-1e6, 1e6), min_size=N, max_size=N))
+def test_a_position_no_arm_can_be_at_is_commanded_within_the_limits_at_once(beyond, side, dq):
+    """Synced to a mirror far beyond the limits (a faulty KRC): the first command is within them."""
+    g = guard(1.0)
+    side = np.array(side)
+    g.sync(np.where(side > 0, Q_MAX, Q_MIN) + side * np.array(beyond))
+    q = g.step(np.array(dq), 0.0, DT)
+    assert (q >= Q_MIN).all() and (q <= Q_MAX).all()
+    assert g.position_clamped_cycles >= 1

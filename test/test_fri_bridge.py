@@ -599,3 +599,104 @@ def test_bridge_process_answers_the_fake_krc():
             if proc.poll() is None:
                 proc.kill()
                 proc.wait(5)
+
+
+# ---- one KRC only (issue 10, item 1), cycle times in float32 (2), mirrors beyond the limits (4) ----
+
+def _monitor_datagram(rng: np.random.Generator) -> MsrDatagram:
+    """A valid monitor-mode measurement with a random mirror, as another local process could send it."""
+    m = FakeKrc.measurement(rng.uniform(-3.0, 3.0, N))
+    m.data.cmd_jnt_pos_fri_offset = rng.uniform(-2.0, 2.0, N)
+    m.head.send_seq_count = int(rng.integers(0, 65536))
+    return m
+
+
+def test_a_second_sender_on_the_krcs_address_is_never_answered_nor_moves_the_arm(bridge):
+    remote, krc = bridge
+    krc.exchange()                                        # the first valid measurement: this KRC is latched
+    wait_for(lambda: remote.status().krc_source == f'127.0.0.1:{krc.port}', what='the KRC latched')
+    to_cmd(krc)
+    attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    attacker.bind(('127.0.0.1', 0))
+    attacker.settimeout(0.001)
+    rng = np.random.default_rng(1010)
+    sent, answered, qs = 0, 0, [krc.exchange().cmd.jnt_pos]
+    try:
+        for i in range(300):
+            remote.submit_velocity(rng.uniform(-1.0, 1.0, N) * DQ_MAX)   # commands at up to the limits
+            for _ in range(int(rng.integers(1, 4))):      # monitor-mode mirrors far from the arm, any seq
+                attacker.sendto(encode_msr(_monitor_datagram(rng)), ('127.0.0.1', remote.port))
+                sent += 1
+            qs.append(krc.exchange().cmd.jnt_pos)
+            try:
+                attacker.recv(2048)
+                answered += 1
+            except TimeoutError:
+                pass
+        wait_for(lambda: remote.foreign == sent, what=f'{sent} foreign datagrams counted')
+    finally:
+        attacker.close()
+    steps = np.abs(np.diff(qs, axis=0))
+    print(f'\n[one KRC] {sent} monitor-mode datagrams from another port: {answered} answered, '
+          f'{remote.foreign} counted foreign; largest command step {(steps / (DQ_MAX * DT)).max():.3f} x dq_max*dt')
+    assert answered == 0 and remote.foreign == sent
+    assert (steps <= DQ_MAX * DT * 1.001 + 1e-9).all(), 'a command stepped faster than the joint can move'
+    assert remote.status().krc_source == f'127.0.0.1:{krc.port}'
+
+
+def test_the_first_valid_sender_is_the_krc_for_the_remotes_life(bridge):
+    remote, krc = bridge
+    early = FakeKrc(remote.port)
+    try:
+        early.sock.sendto(b'not a datagram', early.remote)   # malformed: latches nothing
+        wait_for(lambda: remote.malformed == 1, what='the malformed datagram counted')
+        early.exchange()                                  # the first valid measurement latches its sender
+        krc.send()
+        assert krc.receive(0.3) is None
+        wait_for(lambda: remote.foreign == 1, what='the later sender counted foreign')
+        assert remote.status().krc_source == f'127.0.0.1:{early.port}'
+    finally:
+        early.close()
+
+
+@pytest.mark.parametrize('cycle_s', [0.001, 0.002, 0.01, 0.1])
+def test_every_fri_cycle_time_up_to_100_ms_in_float32_integrates(bridge, cycle_s):
+    remote, krc = bridge
+    krc.msr.intf.desired_msr_sample_time = krc.msr.intf.desired_cmd_sample_time = cycle_s
+    krc.exchange()
+    to_cmd(krc)
+    dq = np.full(N, 0.01)
+    remote.submit_velocity(dq, stamp_ns=time.monotonic_ns() + 10**12)
+    q0 = krc.exchange().cmd.jnt_pos
+    q1 = krc.exchange().cmd.jnt_pos
+    np.testing.assert_allclose(q1 - q0, dq * float(F32(cycle_s)), rtol=1e-6, atol=1e-7)
+    assert remote.bad_cycle_time == 0
+
+
+def test_a_cycle_time_beyond_100_ms_holds(bridge):
+    remote, krc = bridge
+    krc.msr.intf.desired_msr_sample_time = krc.msr.intf.desired_cmd_sample_time = float(np.nextafter(F32(0.1), F32(1)))
+    krc.exchange()
+    to_cmd(krc)
+    remote.submit_velocity(np.full(N, 0.01), stamp_ns=time.monotonic_ns() + 10**12)
+    q0, q1 = krc.exchange().cmd.jnt_pos, krc.exchange().cmd.jnt_pos
+    np.testing.assert_array_equal(q0, q1)
+    assert remote.bad_cycle_time >= 2
+
+
+def test_a_mirror_beyond_the_limits_is_commanded_within_them_from_the_first_command_cycle(bridge):
+    remote, krc = bridge
+    rng = np.random.default_rng(44)
+    for trial in range(20):
+        far = rng.choice([-1.0, 1.0], N) * rng.choice([3.5, 10.0, 100.0, 1e3, 1e30], N)   # > the limits + 0.1 rad
+        inside = rng.random(N) < 0.3                      # some joints at a plausible place
+        far[inside] = rng.uniform(Q_MIN, Q_MAX)[inside]
+        krc.msr.intf.state = FriState.MON
+        krc.msr.data.cmd_jnt_pos, krc.msr.data.cmd_jnt_pos_fri_offset = far.astype(F32).astype(float), np.zeros(N)
+        mirrored = krc.exchange().cmd.jnt_pos
+        np.testing.assert_array_equal(mirrored, krc.msr.data.cmd_jnt_pos.astype(F32))   # monitor mode: the mirror
+        to_cmd(krc)
+        remote.submit_velocity(rng.uniform(-1.0, 1.0, N) * DQ_MAX)
+        for _ in range(3):
+            q = krc.exchange().cmd.jnt_pos
+            assert (q >= Q_MIN.astype(F32) - 1e-6).all() and (q <= Q_MAX.astype(F32) + 1e-6).all(), (trial, q)

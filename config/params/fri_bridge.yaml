@@ -9,7 +9,7 @@
     bind_host: 127.0.0.1            # local address of the remote's UDP socket (loopback by default)
     port: 49938                     # [UDP port] the remote's port = the KRC's friOpen target; 0..65535 (0: any free one)
     krc_host: 127.0.0.1             # measurements are accepted from this address only (others dropped, counted)
-    krc_port: 0                     # [UDP port] and from this source port only; 0 = any
+    krc_port: 0                     # [UDP port] and from this source port only; 0 = the first one heard (latched)
     # -- command mode handshake with KRL (cmd.krl.int_data[index] = $FRI_FRM_INT[index+1]) --
     auto_command: true              # true | false: ask KRL for command mode when quality allows (settable at run time)
     min_command_quality: OK         # UNACCEPTABLE | BAD | OK | PERFECT: lowest quality to ask for command mode

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import array
 import sys
+import threading
 import time
 
 import numpy as np
@@ -113,6 +114,8 @@ class FriBridgeNode(Node):
         guard = self._checked(CommandGuard, *limits)
         policy = self._checked(CompliancePolicy, stiffness, n=LBR_MNJ, **compliance[1]) if compliance[0] else None
         self.msgs = _Messages(self)
+        self._source_said = False
+        self._status_lock = threading.Lock()
         name, cls, qos = _relative('velocity_commands')
         self.commands = PolledSubscription(self, cls, name, qos)
         try:
@@ -170,7 +173,14 @@ class FriBridgeNode(Node):
             self._publish_status()
 
     def _publish_status(self) -> None:
-        self.msgs.publish_status(self.remote.status(), self.stale_after_s)
+        with self._status_lock:      # the timer and the FRI thread (on a change) both publish: in order
+            status = self.remote.status()
+            self.msgs.publish_status(status, self.stale_after_s)
+        if status.krc_source is not None and not self._source_said:   # said after the publish: no delay
+            self._source_said = True
+            how = 'krc_port' if self.remote.config.krc_port else 'the first measurement heard; set krc_port to fix it'
+            self.get_logger().info(f'serving the KRC at {status.krc_source} ({how}); datagrams from any other '
+                                   'source are dropped and counted as foreign')
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         for param in params:

@@ -123,7 +123,13 @@ class CommandGuard:
             self.holding = False
         if not dt_s > 0.0:
             return q
-        # velocities that keep q within [q_min, q_max]; 0 is always allowed (a joint outside stays)
+        if ((q < self.q_min - IMPOSSIBLE_BEYOND_RAD) | (q > self.q_max + IMPOSSIBLE_BEYOND_RAD)).any():
+            # synced to a mirror no arm can be at (a faulty KRC, a corrupted datagram): command a
+            # position within the limits from the first command cycle on. A joint just outside (the
+            # margin band, a tracking error) is not clamped: it moves back inwards at dq_max, no jump
+            q = np.minimum(np.maximum(q, self.q_min), self.q_max)
+            self.position_clamped_cycles += 1
+        # velocities that keep q within [q_min, q_max] (q is inside by now, so 0 is always allowed)
         lo = (self.q_min - q) / dt_s
         hi = (self.q_max - q) / dt_s
         np.maximum(np.minimum(lo, 0.0, out=lo), self._neg_dq_max, out=lo)
@@ -138,6 +144,11 @@ class CommandGuard:
             q_next = np.minimum(np.maximum(q_next, np.minimum(self.q_min, q)), np.maximum(self.q_max, q))
         self._q = q_next
         return q_next
+
+
+# [rad] beyond the limits by more than this, a synced position is taken as impossible (the margin
+# kept off the URDF limits is 0.035 rad by default; no arm tracks 0.1 rad beyond its hardware limit)
+IMPOSSIBLE_BEYOND_RAD = 0.1
 
 
 def check_velocity(values: object, n: int) -> np.ndarray:

@@ -15,9 +15,12 @@ The only state shared with the outside is
   submit from there: the bridge node takes its ROS command subscription there, with no executor);
 * ``auto_command`` (a bool) and counters, each written by one thread only;
 
-so no lock sits on the answer path. Datagrams from anyone but ``krc_host`` (and ``krc_port`` if
-non-zero) are dropped and counted (``foreign``); datagrams that do not decode are dropped and
-counted (``malformed``), never answered.
+so no lock sits on the answer path. The remote serves one KRC: datagrams from anyone but
+``krc_host``, and from any source port but ``krc_port`` -- or, with ``krc_port`` 0, but the port
+of the first valid measurement from ``krc_host`` (latched for the remote's life, reported as
+``krc_source``) -- are dropped and counted (``foreign``), never answered and never read: another
+local process cannot re-sync the integrator with a monitor-mode datagram of its own. Datagrams
+that do not decode are dropped and counted (``malformed``), never answered.
 
 The answer (FRI rules of shared/fri/FRI_LAYOUT.md):
 
@@ -91,7 +94,9 @@ from vm_fri_mock.fri import (DEFAULT_PORT, FRI_USER_SIZE, JNT_IMP_FLAGS, JNT_POS
 __all__ = ['Cycle', 'FriRemote', 'KrlHandshake', 'RemoteConfig', 'RemoteStatus']
 
 _RING = 1024            # samples kept for latency / rate statistics
-_MAX_DT_S = 0.1         # FRI cycles are 1..100 ms; anything else is not a cycle time
+# FRI cycles are 1..100 ms; anything else is not a cycle time. The datagram carries float32: its 0.1
+# is 0.10000000149, so the bound is compared in the datagram's own precision
+_MAX_DT_S = float(np.float32(0.1))
 _MAX_SEQ_GAP = 50       # measurements lost before the velocity estimate restarts
 _SO_TIMESTAMPNS = getattr(socket, 'SO_TIMESTAMPNS', 35)   # Linux; the socket module does not name it
 _TIMESPEC = struct.Struct('@qq')                          # struct timespec on 64-bit Linux
@@ -134,7 +139,7 @@ class RemoteConfig:
     bind_host: str = '127.0.0.1'          # local address of the remote's socket
     port: int = DEFAULT_PORT              # remote UDP port (0: any free port, see FriRemote.port)
     krc_host: str = '127.0.0.1'           # only measurements from this address are accepted
-    krc_port: int = 0                     # ... and from this source port (0: any)
+    krc_port: int = 0                     # ... and from this source port (0: the first one heard, latched)
     jnt_stiffness: tuple = (1000.0,) * LBR_MNJ    # [Nm/rad] nominal
     jnt_damping: tuple = (0.7,) * LBR_MNJ         # [1] normalised damping
     auto_command: bool = True             # ask KRL for command mode when the quality allows
@@ -148,7 +153,7 @@ class RemoteConfig:
         if not 0 <= self.port <= 65535:
             raise BridgeConfigError('port', self.port, 'expected a UDP port 0..65535')
         if not 0 <= self.krc_port <= 65535:
-            raise BridgeConfigError('krc_port', self.krc_port, 'expected a UDP port 0..65535 (0: any)')
+            raise BridgeConfigError('krc_port', self.krc_port, 'expected a UDP port 0..65535 (0: latch the first)')
         for name in ('jnt_stiffness', 'jnt_damping'):
             v = _vector(name, getattr(self, name), LBR_MNJ)
             if not (v >= 0.0).all():
@@ -210,6 +215,7 @@ class RemoteStatus:
     answers: int
     malformed: int
     foreign: int
+    krc_source: Optional[str]           # 'ip:port' the remote serves (None: none heard yet)
     socket_errors: int
     callback_errors: int
     rejected_commands: int
@@ -282,6 +288,7 @@ class FriRemote:
         self._recv_mono_ns = np.zeros(_RING)
         self._ring_i = 0
         self.measurements = self.answers = self.malformed = self.foreign = 0
+        self.krc_source_port: Optional[int] = config.krc_port or None   # latched from the first measurement
         self.socket_errors = self.callback_errors = self.bad_cycle_time = 0
         self.rejected_commands = 0       # written by the submitting thread only
         self.last_error = ''
@@ -362,7 +369,7 @@ class FriRemote:
         if self.config.realtime_priority > 0:
             self.realtime_error = make_thread_realtime(self.config.realtime_priority)
         sock, stop = self._sock, self._stop
-        krc_ip, krc_port = self._krc_ip, self.config.krc_port
+        krc_ip, krc_port = self._krc_ip, self.krc_source_port
         stamped = self._kernel_stamps
         wall_ns, unpack = time.time_ns, _TIMESPEC.unpack
         while not stop.is_set():
@@ -384,7 +391,7 @@ class FriRemote:
                 arrival_ns = sec * 1_000_000_000 + nsec
             else:
                 arrival_ns = wall_ns()
-            if addr[0] != krc_ip or (krc_port and addr[1] != krc_port):
+            if addr[0] != krc_ip or (krc_port is not None and addr[1] != krc_port):
                 self.foreign += 1
                 continue
             try:
@@ -393,6 +400,8 @@ class FriRemote:
                 self.malformed += 1
                 self.last_error = f'malformed measurement from {addr[0]}:{addr[1]}: {err}'
                 continue
+            if krc_port is None:          # the first valid measurement names the KRC from now on
+                krc_port = self.krc_source_port = addr[1]
             self.measurements += 1
             if self.take_commands is not None:
                 try:
@@ -550,7 +559,8 @@ class FriRemote:
             answer_latency_median_us=float(lat[n // 2]) if n else None,
             answer_latency_p99_us=float(lat[min(n - 1, int(0.99 * n))]) if n else None,
             measurements=self.measurements, answers=self.answers, malformed=self.malformed,
-            foreign=self.foreign, socket_errors=self.socket_errors, callback_errors=self.callback_errors,
+            foreign=self.foreign, krc_source=None if self.krc_source_port is None else
+            f'{self._krc_ip}:{self.krc_source_port}', socket_errors=self.socket_errors, callback_errors=self.callback_errors,
             rejected_commands=self.rejected_commands, bad_cycle_time=self.bad_cycle_time,
             watchdog_holding=guard.holding, watchdog_cycles=guard.watchdog_cycles,
             watchdog_trips=guard.watchdog_trips, velocity_clamped_cycles=guard.velocity_clamped_cycles,
