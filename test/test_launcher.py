@@ -276,7 +276,7 @@ def test_bad_scenario_is_one_line_exit_2(case, tmp_path, capsys):
     (['talker'], "--set 'talker': expected NODE.PARAM:=VALUE"),
     (['talker.rate_hz=5'], 'expected NODE.PARAM:=VALUE'),
     (['nobody.x:=1'], "no node 'nobody' in the launch (nodes: vmtest/talker, listener)"),
-    (['talker.x:=[1'], 'value is not YAML'),
+    (['talker.x:=[1'], "--set 'talker.x:=[1': not valid YAML"),
     (['talker.x:={a: 1}'], 'expected a bool'),
 ])
 def test_bad_set_is_one_line_exit_2(sets, message, tmp_path, capsys):

@@ -50,6 +50,7 @@ from typing import Any, Iterable, Optional, Sequence
 
 import yaml
 
+from vm_description.yaml_files import parse_yaml
 from vm_control.config_reader import Section
 from vm_control.errors import ConfigError
 
@@ -186,9 +187,9 @@ def parse_set(text: str) -> tuple[str, str, Any]:
     if not all(_NAME_TOKEN.match(t) for t in param.split('.')):
         raise LaunchError(f'--set {text!r}: {param!r} is not a parameter name')
     try:
-        value = yaml.safe_load(value_text) if value_text.strip() else ''
-    except yaml.YAMLError as exc:
-        raise LaunchError(f'--set {text!r}: value is not YAML: {str(exc).splitlines()[0]}') from None
+        value = parse_yaml(value_text, f'--set {text!r}') if value_text.strip() else ''
+    except ConfigError as exc:
+        raise LaunchError(str(exc)) from None
     return node, param, _check_value(value, f'--set {text!r}')
 
 

@@ -15,11 +15,11 @@ import pathlib
 from dataclasses import dataclass
 
 import numpy as np
-import yaml
 from vm_description.base_motion import BaseCircle, BaseStill
 from vm_description.frames import pose
 from vm_description.robots import ArmModel, MobileBaseModel, load_arm, load_mobile_base
 
+from vm_description.yaml_files import load_yaml
 from vm_control.config_reader import Section
 from vm_control.controller import Gains, NullSpaceSettings, VmController
 from vm_control.errors import ConfigError
@@ -179,12 +179,7 @@ def load_scenario(path: str | pathlib.Path) -> Scenario:
         ConfigError: the file is missing, is not YAML, or any key is unknown, missing or of the wrong type.
     """
     path = pathlib.Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f'{path}: cannot read scenario: {exc.strerror}') from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML: {_yaml_problem(exc)}') from exc
+    raw = load_yaml(path, 'scenario')
     top = Section(raw, '', str(path))
     name = top.get('name', str)
     description = top.get('description', str, '')
@@ -216,16 +211,6 @@ def load_scenario(path: str | pathlib.Path) -> Scenario:
                     launch=launch)
 
 
-def _yaml_problem(exc: yaml.YAMLError) -> str:
-    """PyYAML's multi-line message as one line with line/column numbers (1-based)."""
-    parts = []
-    for text, mark in ((getattr(exc, 'context', None), getattr(exc, 'context_mark', None)),
-                       (getattr(exc, 'problem', None), getattr(exc, 'problem_mark', None))):
-        if text:
-            parts.append(text + (f' (line {mark.line + 1}, column {mark.column + 1})' if mark else ''))
-    return ': '.join(parts) or str(exc).splitlines()[0]
-
-
 def _read_pose(section: Section, key: str, default: np.ndarray) -> np.ndarray:
     sub = section.section(key, required=False)
     if sub is None:
@@ -251,6 +236,11 @@ def _read_arm(s: Section, key: str, on_base: MobileBaseSetup | None = None) -> A
         model.check_q(q_init)
     except ValueError as exc:
         raise s.error('q_init', str(exc)) from exc
+    outside = np.flatnonzero((q_init < model.q_lower) | (q_init > model.q_upper))
+    if outside.size:
+        i = int(outside[0])
+        raise s.error('q_init', f'joint {model.joint_names[i]} at {q_init[i]:g} rad is outside the limits of '
+                                f'{model.name} [{model.q_lower[i]:g}, {model.q_upper[i]:g}] rad')
     if on_base is not None:
         if s.has('base'):
             raise s.error('base', 'an arm on a mobile_base is placed by the base; remove base')
@@ -350,9 +340,15 @@ def _read_controller(s: Section, vr: VirtualRobot) -> ControllerSettings:
     rate_hz = s.get('rate_hz', float, 500.0)
     priority = s.get('priority', str, 'extended')
     g = s.section('gains', required=False)
-    gains = Gains() if g is None else Gains(task_kp=g.get('task_kp', float, Gains.task_kp),
-                                            closure_kp=g.get('closure_kp', float, Gains.closure_kp),
-                                            closure_ko=g.get('closure_ko', float, Gains.closure_ko))
+    try:
+        gains = Gains() if g is None else Gains(task_kp=g.get('task_kp', float, Gains.task_kp),
+                                                closure_kp=g.get('closure_kp', float, Gains.closure_kp),
+                                                closure_ko=g.get('closure_ko', float, Gains.closure_ko))
+    except ConfigError as exc:        # 'gains.<name>: <why>' from Gains itself: name the file too
+        if g is None or not str(exc).startswith('gains.'):
+            raise
+        name, _, why = str(exc).partition(': ')
+        raise s.error(name, why) from None
     if g is not None:
         g.done()
     d = s.section('damping', required=False)

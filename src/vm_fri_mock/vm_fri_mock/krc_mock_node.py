@@ -26,12 +26,13 @@ from __future__ import annotations
 
 import sys
 
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from vm_description.errors import ConfigError
+from vm_description.yaml_files import load_yaml
 from vm_fri_mock.fri import FriQuality
 from vm_fri_mock.krc import KrcConfig, KrcConfigError, KrcServer
 from vm_fri_mock.krc.config import ARM_DEFAULTS, TOP_DEFAULTS, QualityConfig, default_remote_port
@@ -100,10 +101,9 @@ class KrcMockNode(Node):
         if not path:
             return []
         try:
-            with open(path, encoding='utf-8') as f:
-                data = yaml.safe_load(f)
-        except (OSError, yaml.YAMLError) as exc:
-            raise InvalidParameterValueException('faults_file', path, f'faults_file: cannot read: {exc}') from exc
+            data = load_yaml(path, 'faults file')
+        except ConfigError as exc:
+            raise InvalidParameterValueException('faults_file', path, f'faults_file: {exc}') from None
         for part in key.split('.') if key else ():
             if not isinstance(data, dict) or part not in data:
                 raise InvalidParameterValueException('faults_key', key, f'faults_key: no key {part!r} in {path}')
