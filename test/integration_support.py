@@ -36,7 +36,7 @@ NODE_CLASSES = {'vm-fri-mock': 'vm_fri_mock.krc_mock_node:KrcMockNode',
                 'vm-controller': 'vm_control.controller_node:ControllerNode'}
 # /vm_controller/errors: CONTROLLER_ERROR_FIELDS
 (TASK, CLOSURE_M, CLOSURE_RAD, SIGMA, DAMPING, STEP_S, STOPS, REJECTED, TRAJECTORY_S, BRIDGED, STALE, STAMP1,
- STAMP2) = range(13)
+ STAMP2, COMMANDS) = range(14)
 
 
 def free_udp_ports(n: int = 2) -> list[int]:

@@ -99,3 +99,84 @@ def test_gaps_count_the_silences_longer_than_three_periods():
     assert (count, longest_s, over_s) == (2, pytest.approx(0.032), pytest.approx(3 * mean_interval_s))
     assert 'arm1/commands 2 (longest 32 ms)' in plots.summary(
         {'stream_gaps': {'arm1/commands': {'count': count, 'longest_s': longest_s, 'over_s': over_s}}})[0]
+
+
+# ---- a bag recorded while a faulty publisher ran (issue 10, item 8), losses against the publishers (10) ----
+
+def _status(answers: int, t_ns: int):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    msg = DiagnosticArray(status=[DiagnosticStatus(name='fri', values=[
+        KeyValue(key='answers', value=str(answers)), KeyValue(key='measurements', value=str(answers)),
+        KeyValue(key='command_drops', value='0')])])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+    return msg
+
+
+def _faulty_bag(path, seed: int, n: int = 1000, lose: int = 0):
+    """n joint states and commands per arm; ``seed`` picks messages that a faulty publisher got wrong:
+    CDR cut short (does not decode), or a JointState of 6 values / a command of 8 among those of 7.
+    ``lose`` states of arm 1 are published (the status counts them) but never reach the bag."""
+    rng = np.random.default_rng(seed)
+    bad = {('joint_states', 'arm1'): set(), ('joint_states', 'arm2'): set(), ('velocity_commands', 'arm1'): set()}
+    plan = {key: {int(i): rng.choice(['cut', 'shape']) for i in rng.choice(np.arange(5, n - 5), 7, replace=False)}
+            for key in bad}
+    skipped = {topic_name(k, a): {} for k, a in bad}
+    t0 = 1_700_000_000_000_000_000
+    with BagWriter(path, custom_data={'vm.scenario': str(EXP2)}) as w:
+        for k in range(n):
+            t_ns = t0 + k * 2_000_000
+            for arm in ('arm1', 'arm2'):
+                for key, msg_type, msg in (
+                        ('joint_states', 'sensor_msgs/msg/JointState',
+                         arrays_to_joint_state(LWR, Q, np.full(7, 0.01), stamp_ns=t_ns)),
+                        ('velocity_commands', 'std_msgs/msg/Float64MultiArray', float64_array_to_msg(np.zeros(7)))):
+                    if key == 'joint_states' and arm == 'arm1' and n - lose <= k:
+                        continue                                        # lost on the way
+                    fault = plan.get((key, arm), {}).get(k)
+                    name = topic_name(key, arm)
+                    if name not in w.topic_counts:
+                        w.add_topic(name, msg_type)
+                    data = trim_cdr(msg_type, serialize_message(msg))
+                    if fault == 'shape':
+                        data = trim_cdr(msg_type, serialize_message(
+                            arrays_to_joint_state(LWR[:6], Q[:6], stamp_ns=t_ns) if key == 'joint_states'
+                            else float64_array_to_msg(np.zeros(8))))
+                    elif fault == 'cut':
+                        data = data[:len(data) // 2]
+                    if fault:
+                        why = 'CDR does not decode' if fault == 'cut' else "shape differs from the stream's"
+                        skipped[name][why] = skipped[name].get(why, 0) + 1
+                    w.write(name, data, t_ns)
+            if k % 50 == 49 or k == n - 1:
+                for arm in ('arm1', 'arm2'):
+                    name = topic_name('fri_status', arm)
+                    if name not in w.topic_counts:
+                        w.add_topic(name, 'diagnostic_msgs/msg/DiagnosticArray')
+                    w.write(name, trim_cdr('diagnostic_msgs/msg/DiagnosticArray',
+                                           serialize_message(_status(k + 1, t_ns))), t_ns)
+    return skipped
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_a_bag_with_a_faulty_publisher_still_plots_and_says_what_it_left_out(tmp_path, seed):
+    import subprocess
+    import sys
+    from pathlib import Path
+    skipped = _faulty_bag(tmp_path / 'run', seed)
+    done = subprocess.run([str(Path(sys.executable).parent / 'vm-plot'), str(tmp_path / 'run'), '--out',
+                           str(tmp_path / 'plots')], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and 'Traceback' not in done.stderr, done.stderr[-3000:]
+    assert (tmp_path / 'plots' / 'snapshots.png').exists()
+    metrics = json.loads((tmp_path / 'plots' / 'metrics.json').read_text())
+    assert metrics['skipped_messages'] == skipped
+    for topic, reasons in skipped.items():
+        for why, n in reasons.items():
+            assert f'{n} ({why})' in next(line for line in done.stdout.splitlines() if f'skipped in {topic}:' in line)
+
+
+def test_losses_are_counted_against_what_the_bridge_published(tmp_path):
+    _faulty_bag(tmp_path / 'run', seed=4, lose=5)
+    m = plots.metrics(run_from_bag(tmp_path / 'run'))
+    assert m['losses']['arm1']['joint_states'] == {'published': 1000, 'in_bag': 995, 'lost': 5}
+    assert m['losses']['arm2']['joint_states'] == {'published': 1000, 'in_bag': 1000, 'lost': 0}
+    assert any(line.startswith('5 messages lost') for line in plots.summary(m))

@@ -75,6 +75,7 @@ class ControllerNode(Node):
         self.tau_s = 0.0              # trajectory time: advances only while commands run
         self.last_tick_s: float | None = None
         self.ticks = 0
+        self.commands_published = 0   # commands published to each arm (the bag is checked against it)
         self.last_reason = ''
         self.odom: tuple[np.ndarray, np.ndarray, float] | None = None
         self.step_s = 0.0
@@ -265,6 +266,7 @@ class ControllerNode(Node):
     def _command(self, key: str, data: bytes) -> None:
         self.cmd_pubs[key].publish(data)
         self.cmd_taps[key].add(data)
+        self.commands_published += key == 'arm2'      # both arms get one each tick, arm 2 last
 
     def _hold(self, reason: str, changed: bool) -> None:
         self._command('arm1', self.zero['arm1'])
@@ -294,7 +296,7 @@ class ControllerNode(Node):
         errors = [float(np.linalg.norm(st.x0_ref - x0_actual)), st.closure_error_m, st.closure_error_rad,
                   st.sigma_min, st.damping, self.step_s, float(self.supervisor.stops), float(self.rejected),
                   self.tau_s, float(self.supervisor.bridged_ticks), float(self.stale_states),
-                  self.q_stamp_s['arm1'], self.q_stamp_s['arm2']]
+                  self.q_stamp_s['arm1'], self.q_stamp_s['arm2'], float(self.commands_published)]
         m, p = self.state_msgs, self.state_pubs
         p['mechanism_reference'].publish(m.joints(m.mechanism_reference, st.x0_ref, stamp_ns))
         p['mechanism_actual'].publish(m.joints(m.mechanism_actual, x0_actual, stamp_ns))

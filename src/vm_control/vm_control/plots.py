@@ -217,6 +217,15 @@ def metrics(run: RunData, distance: Series | None = None, scenario=None) -> dict
                 'count': count, 'longest_s': longest_s, 'over_s': over_s}
     out['topic_counts'] = dict(run.topic_counts)
     out['topic_rates_hz'] = {k: round(v, 2) for k, v in run.topic_rates_hz.items()}
+    out['skipped_messages'] = {topic: dict(reasons) for topic, reasons in sorted(run.skipped.items())}
+    losses = {}
+    for arm, counts in sorted(run.published.items()):
+        for kind in ('joint_states', 'commands'):
+            if f'{kind}_published' in counts:
+                losses.setdefault(arm, {})[kind] = {
+                    'published': counts[f'{kind}_published'], 'in_bag': counts[f'{kind}_in_bag'],
+                    'lost': max(0, counts[f'{kind}_published'] - counts[f'{kind}_in_bag'])}
+    out['losses'] = losses
     return out
 
 
@@ -262,6 +271,15 @@ def summary(m: dict) -> list[str]:
              if topic.endswith(('/joint_states', '/velocity_controller/commands'))}
     if rates:
         lines.append('rates in the bag: ' + ', '.join(f'{topic} {hz:.0f} Hz' for topic, hz in sorted(rates.items())))
+    losses = m.get('losses', {})
+    if losses:
+        parts = [f"{arm} {kind.replace('_', ' ')} {c['in_bag']}/{c['published']}"
+                 for arm, kinds in sorted(losses.items()) for kind, c in sorted(kinds.items())]
+        lost = sum(c['lost'] for kinds in losses.values() for c in kinds.values())
+        lines.append(('nothing lost' if lost == 0 else f'{lost} messages lost') +
+                     ' (in the bag / published, by the publishers\' own counts): ' + ', '.join(parts))
+    for topic, reasons in sorted(m.get('skipped_messages', {}).items()):
+        lines.append(f'skipped in {topic}: ' + ', '.join(f'{n} ({why})' for why, n in sorted(reasons.items())))
     gaps = m.get('stream_gaps', {})
     if gaps:
         over_ms = max(g['over_s'] for g in gaps.values()) * 1e3
@@ -319,6 +337,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for p in written:
         print(f'wrote {p}')
+    for topic, reasons in sorted(run.skipped.items()):   # a faulty publisher's messages: left out, said
+        print(f'vm-plot: skipped in {topic}: ' + ', '.join(f'{n} ({why})' for why, n in sorted(reasons.items())))
     return 0
 
 

@@ -70,6 +70,12 @@ class RunData:
     fri_status: dict[str, dict[str, str]] = field(default_factory=dict)   # arm -> last FRI status values
     topic_counts: dict[str, int] = field(default_factory=dict)
     topic_rates_hz: dict[str, float] = field(default_factory=dict)
+    # topic -> reason -> messages left out (their CDR does not decode, or their shape differs from the
+    # stream's): a bag recorded while a faulty publisher ran still plots, and says what it left out
+    skipped: dict[str, dict[str, int]] = field(default_factory=dict)
+    # arm -> counts the publishers kept: joint states the bridge published (its last fri_status) and
+    # how many of those are in the bag; commands the controller published (its last error row) and in the bag
+    published: dict[str, dict[str, int]] = field(default_factory=dict)
 
     @classmethod
     def from_sim_dir(cls, directory: str | pathlib.Path) -> 'RunData':

@@ -43,10 +43,18 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
             except Exception:          # a type this machine cannot decode (tf2_msgs): not needed here
                 continue
         start_ns = reader.start_ns or 0
+        undecodable: dict[str, int] = defaultdict(int)
         for m in reader.iter_messages(topics=list(classes)):
-            samples[m.topic].append((m.log_time_ns, deserialize_message(m.data, classes[m.topic])))
+            try:
+                samples[m.topic].append((m.log_time_ns, deserialize_message(m.data, classes[m.topic])))
+            except Exception:          # noqa: BLE001 -- rclpy raises RMWError and others for bad CDR
+                undecodable[m.topic] += 1
         custom = getattr(reader, 'custom_data', {}) or {}
     run = RunData(name=path.name, scenario_path=custom.get('vm.scenario'))
+    for topic, n in undecodable.items():
+        run.skipped.setdefault(topic, {})['CDR does not decode'] = n
+    for topic in list(samples):
+        _keep_consistent(run, topic, samples)
 
     def times(topic: str) -> np.ndarray:
         return (np.array([t for t, _ in samples[topic]], dtype=np.int64) - start_ns) / 1e9
@@ -104,7 +112,68 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
         torques = topic_name('external_joint_torques', arm)
         if samples.get(torques):
             run.external_torques[arm] = Series(times(torques), np.array([list(m.effort) for _, m in samples[torques]]))
+    _count_what_was_published(run, samples)
     return run
+
+
+def _count_what_was_published(run: RunData, samples: dict) -> None:
+    """Per arm, the bag's joint states and commands against what their publishers counted.
+
+    Joint states: the bridge's ``answers`` in its last fri_status (one state per answer) against the
+    states in the bag stamped no later than that status. Commands: the controller's
+    ``commands_published`` in its last error row against the commands logged before that row.
+    """
+    from vm_msgs_py.topics import CONTROLLER_ERROR_FIELDS
+    names = [n for n, _ in CONTROLLER_ERROR_FIELDS]
+    errors = samples.get(topic_name('controller_errors'), [])
+    last_row = errors[-1] if errors else None
+    for arm in sorted(run.fri_status.keys() | run.commands.keys()):
+        out = {}
+        status_items = samples.get(topic_name('fri_status', arm), [])
+        answers = run.fri_status.get(arm, {}).get('answers')
+        if status_items and answers is not None and answers.isdigit():
+            status_ns = _stamp_ns(status_items[-1][1])
+            states = samples.get(topic_name('joint_states', arm), [])
+            skipped = sum(run.skipped.get(topic_name('joint_states', arm), {}).values())
+            out['joint_states_published'] = int(answers)
+            out['joint_states_in_bag'] = sum(_stamp_ns(m) <= status_ns for _, m in states) + skipped
+        if last_row is not None and len(last_row[1].data) > names.index('commands_published'):
+            t_row = last_row[0]
+            commands = samples.get(topic_name('velocity_commands', arm), [])
+            out['commands_published'] = int(last_row[1].data[names.index('commands_published')])
+            out['commands_in_bag'] = sum(t <= t_row for t, _ in commands) + \
+                sum(run.skipped.get(topic_name('velocity_commands', arm), {}).values())
+        if out:
+            run.published[arm] = out
+
+
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def _shape(msg) -> tuple | None:
+    """What must stay the same along a stream for its samples to stack: names and array lengths."""
+    if hasattr(msg, 'position') and hasattr(msg, 'name'):          # JointState
+        return ('joints', tuple(msg.name), len(msg.position), len(msg.effort))   # velocity: none in a first sample
+    if hasattr(msg, 'data') and hasattr(msg, 'layout'):            # Float64MultiArray
+        return ('array', len(msg.data))
+    return None
+
+
+def _keep_consistent(run: RunData, topic: str, samples: dict) -> None:
+    """Keep the samples of ``topic`` whose shape is the stream's own (the most common one); count the rest."""
+    items = samples[topic]
+    shapes = [_shape(m) for _, m in items]
+    if not items or shapes[0] is None:
+        return
+    counts: dict = defaultdict(int)
+    for shape in shapes:
+        counts[shape] += 1
+    usual = max(counts, key=counts.get)
+    odd = len(items) - counts[usual]
+    if odd:
+        samples[topic] = [item for item, shape in zip(items, shapes) if shape == usual]
+        run.skipped.setdefault(topic, {})['shape differs from the stream\'s'] = odd
 
 
 def _add_perturbation(run: RunData, arm: str, states: list, t: np.ndarray) -> None:

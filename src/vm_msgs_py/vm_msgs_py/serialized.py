@@ -18,32 +18,25 @@ import struct
 from typing import Any, Sequence
 
 import numpy as np
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 
 from vm_msgs_py.errors import ShapeError
 
 __all__ = ['SerializedTemplate', 'serialize_exact']
-
-_SIZE_SLACK = 8      # [bytes] rclpy's serialize_message may append up to one alignment of undefined bytes
 
 
 def serialize_exact(msg: Any) -> bytes:
     """The CDR bytes of ``msg`` and nothing after them.
 
     Why: ``rclpy.serialization.serialize_message`` returns a buffer of the *estimated* size, which for
-    some layouts (a JointState with an empty ``velocity`` before a filled ``effort``) ends in up to 8
-    undefined bytes; the DDS path publishes the exact length, and bag readers (rosbags) refuse more
-    than 3 trailing bytes. The exact length is the shortest prefix rclpy itself can deserialize.
+    some layouts (a JointState with an empty ``velocity`` before a filled ``effort``) ends in undefined
+    bytes; the DDS path publishes the exact length, and bag readers (rosbags) refuse more than 3
+    trailing bytes. Cut to the layout's length (vm_msgs_py.schemas.cdr_length).
     """
-    data = serialize_message(msg)
+    from vm_msgs_py.schemas import trim_cdr
     cls = type(msg)
-    for n in range(max(4, len(data) - _SIZE_SLACK), len(data)):
-        try:
-            deserialize_message(data[:n], cls)
-        except Exception:   # noqa: BLE001 -- rclpy raises RMWError (or _rclpy errors) for a short buffer
-            continue
-        return data[:n]
-    return data
+    return trim_cdr(f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}", serialize_message(msg))
+
 
 _STAMP_SEC, _STAMP_NANOSEC = 0x5EC0_A1B2, 0x3C4D_5E6F      # markers: no real stamp is both of these
 

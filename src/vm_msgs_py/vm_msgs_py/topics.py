@@ -122,6 +122,7 @@ CONTROLLER_ERROR_FIELDS: tuple[tuple[str, str], ...] = (
     ('stale_states', '1'),
     ('arm1_state_stamp', 's'),     # header stamp of the measured state the row is computed from (0: none yet)
     ('arm2_state_stamp', 's'),
+    ('commands_published', '1'),   # commands published to each arm so far (ticks and holds)
 )
 
 _ARM = 'FRI bridge (vm_fri_mock, one per arm)'
