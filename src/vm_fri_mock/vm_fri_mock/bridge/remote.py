@@ -53,7 +53,7 @@ the KRC mock implements (vm_fri_mock/krc/state_machine.py). A KRL program that f
     DECL INT ret
     ret = friOpen(2)                         ; 2 ms cycle, FRI state MON
     WAIT FOR $FRI_QUAL >= #OK                ; the remote answers, link quality good
-    $STIFFNESS.STRATEGY = 20                 ; joint impedance (FRI_CTRL_JNT_IMP), set in MON
+    $STIFFNESS.STRATEGY = 30                 ; joint impedance (FRI_CTRL_JNT_IMP; 20 is Cartesian), set in MON
     $STIFFNESS.COMMIT = TRUE
     LOOP
       IF ($FRI_STATE == #MON) AND ($FRI_FRM_INT[1] == 1) AND ($FRI_QUAL >= #OK) THEN
