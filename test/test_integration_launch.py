@@ -22,8 +22,8 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from integration_support import (CLOSURE_M, CLOSURE_RAD, STAMP1, STAMP2, STOPS, TASK, TRAJECTORY_S, SCENARIOS, Probe, cli_sets, free_udp_ports,
-                                 port_sets, rms)
+from integration_support import (CLOSURE_M, CLOSURE_RAD, SCENARIOS, STAMP1, STAMP2, STOPS, TASK, TRAJECTORY_S, Probe,
+                                 cli_sets, free_udp_ports, port_sets, rms)
 from node_fixtures import LAUNCH_TIMEOUT_MARGIN_S, vm_launch_command, wait_for
 from vm_control import launch_spec
 from vm_control.frames import orientation_error

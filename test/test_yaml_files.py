@@ -12,7 +12,6 @@ import subprocess
 import sys
 
 import pytest
-import yaml
 from hypothesis import given, settings, strategies as st
 
 from conftest import CONFIG

@@ -3,8 +3,8 @@
 Why: each DDS subscriber of a message costs its publisher and its own process a delivery (a
 shared-memory write, a wake-up, a take). Measured here in the 60 s main job: the recorder's
 subscriptions to the four 500 Hz streams (both arms' joint states and commands) cost the suite
-about 23 points of CPU -- the recorder's takes and the publishers' second deliveries -- of which
-ten batched deliveries a second per stream keep nearly all.
+about 23 points of CPU -- the recorder's takes and the publishers' second deliveries. In batches of
+ten (50 deliveries a second per stream instead of 500) the suite ran 6-18 points lower.
 
 So the publisher of such a stream (the FRI bridge its ``joint_states``, the controller its
 ``velocity_controller/commands``) also hands each message it publishes, as the same CDR bytes, to
