@@ -35,7 +35,9 @@ from integration_support import (CLOSURE_M, CLOSURE_RAD, REJECTED, STOPS, TASK, 
 from node_fixtures import WaitTimeout, wait_for
 from vm_control.scenario import load_scenario
 
-INPROCESS_SETS = ['fri_mock.cycle_s:=0.005', 'vm_controller.rate_hz:=200.0',
+# vm_controller.realtime_priority 0: in one process its SCHED_FIFO tick thread would keep the GIL from
+# the executor thread that serves the probe (the suite gives the controller a process of its own)
+INPROCESS_SETS = ['fri_mock.cycle_s:=0.005', 'vm_controller.rate_hz:=200.0', 'vm_controller.realtime_priority:=0',
                   'fri_mock.truth_rate_hz:=0.0',                    # ground truth read from the server here
                   'arm1/fri_bridge.external_decimation:=50', 'arm2/fri_bridge.external_decimation:=50']
 SETTLE_S = 1.0          # [s] after command mode, before the targets apply
