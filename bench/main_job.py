@@ -88,6 +88,20 @@ def children(pid: int) -> list[int]:
     return found
 
 
+def descendants(pid: int) -> list[tuple[int, int]]:
+    """(pid, parent pid) of every process below ``pid``, parents first."""
+    found, todo = [], [pid]
+    while todo:
+        parent = todo.pop(0)
+        try:
+            kids = children(parent)
+        except OSError:
+            continue
+        found += [(kid, parent) for kid in kids]
+        todo += kids
+    return found
+
+
 class Sampler(threading.Thread):
     """Samples the suite's processes every ``period_s``; keeps the first and last sample of each."""
 
@@ -105,11 +119,15 @@ class Sampler(threading.Thread):
             return
         while not self.stop.wait(self.period_s) and time.monotonic() < self.until:
             now = time.monotonic()
-            for pid in children(self.launch_pid) if os.path.exists(f'/proc/{self.launch_pid}') else []:
+            for pid, parent in descendants(self.launch_pid) if os.path.exists(f'/proc/{self.launch_pid}') else []:
                 threads = sample(pid)
                 if not threads:
                     continue
-                self.names.setdefault(pid, process_name(pid))
+                if pid not in self.names:   # a node's own helper process (the bridge's FRI process) by its parent
+                    comm = (_read(f'/proc/{pid}/comm') or '?').strip()
+                    self.names[pid] = process_name(pid) if parent == self.launch_pid else \
+                        f'{self.names.get(parent, parent)}:{comm}'
+
                 self.first.setdefault(pid, (now, threads))
                 self.last[pid] = (now, threads)
 

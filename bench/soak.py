@@ -33,7 +33,7 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISC
 REPO = pathlib.Path(__file__).resolve().parents[1]
 SCENARIO = REPO / 'config' / 'scenarios' / 'exp1_dual_lwr_wool.yaml'
 sys.path.insert(0, str(REPO / 'bench'))
-from main_job import children, process_name  # noqa: E402
+from main_job import descendants, process_name  # noqa: E402
 
 
 def rss_mb(pid: int) -> float | None:
@@ -67,8 +67,8 @@ def main() -> int:
         while proc.poll() is None:
             now = time.monotonic() - t0
             if now < seconds:                        # the shutdown is not sampled
-                for pid in children(proc.pid):
-                    names.setdefault(pid, process_name(pid))
+                for pid, parent in descendants(proc.pid):   # the bridges' FRI processes too
+                    names.setdefault(pid, process_name(pid) if parent == proc.pid else f'{names.get(parent)}:fri-process')
                     mb = rss_mb(pid)
                     if mb is not None:
                         samples.setdefault(pid, []).append((now, mb))

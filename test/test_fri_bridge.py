@@ -504,12 +504,12 @@ def test_node_publishes_states_and_takes_commands(ros):
         # auto_command can be switched off at run time: the request goes to 0 (KRL: friStop)
         assert krc.exchange().krl.int_data[0] == 1
         assert bridge.set_parameters([Parameter('auto_command', value=False)])[0].successful
-        assert krc.exchange().krl.int_data[0] == 0
+        wait_for(lambda: krc.exchange().krl.int_data[0] == 0, what='the request withdrawn')   # via the FRI process
         assert not bridge.set_parameters([Parameter('port', value=1)])[0].successful
         time.sleep(0.3)
         n_js = len(got['js'])
         time.sleep(0.3)   # no measurements, no joint_states; never more than one per measurement
-        assert len(got['js']) == n_js <= bridge.remote.measurements
+        assert len(got['js']) == n_js <= bridge.remote.status().measurements
     finally:
         krc.close()
 
@@ -541,7 +541,7 @@ def test_param_file_holds_exactly_the_node_defaults(ros):
 
 def test_external_estimates_decimated_joint_states_never(ros):
     from rclpy.parameter import Parameter
-    from vm_fri_mock.bridge import Cycle
+    from vm_fri_mock.bridge import CycleRecord
     from vm_fri_mock.fri_bridge_node import FriBridgeNode
 
     ctx, _ = ros
@@ -551,9 +551,9 @@ def test_external_estimates_decimated_joint_states_never(ros):
         sent = []
         node.msgs.pubs = {key: type('P', (), {'publish': lambda self, m, k=key: sent.append(k)})()
                           for key in node.msgs.pubs}
-        msr = FakeKrc.measurement()
+        z = np.zeros(N)
         for i in range(20):
-            node.msgs.publish_cycle(Cycle(msr, 10**9 + i, np.zeros(N), np.zeros(N), None, False, False))
+            node.msgs.publish_cycle(CycleRecord(i, 10**9 + i, z, None if i == 0 else z, z, z, np.zeros(6), False, False))
         assert sent.count('joint_states') == 20
         assert sent.count('external_joint_torques') == sent.count('external_wrench') == 4
     finally:

@@ -2,23 +2,25 @@
 
     vm-fri-bridge --ros-args -r __ns:=/arm1 -p port:=49938 -p krc_host:=192.168.0.20
 
-The FRI side is :class:`vm_fri_mock.bridge.FriRemote` (its own thread, answers every measurement
-at once, no ROS); this node converts. Topics (relative names, so the namespace gives
-``/<arm>/...``; names, types and QoS from vm_msgs_py.topics):
+The FRI side is :class:`vm_fri_mock.bridge.FriRemote`, run in a process of its own
+(:class:`vm_fri_mock.bridge.RemoteProcess`: it answers every measurement at once, no ROS, no GIL
+shared with rclpy, whose publish can block in the middleware); this node converts, in the
+``fri-link`` thread that reads what that process sends. Topics (relative names, so the namespace
+gives ``/<arm>/...``; names, types and QoS from vm_msgs_py.topics):
 
 * publishes ``joint_states`` (position = msr_jnt_pos [rad], velocity = finite difference
   [rad/s], empty on the first sample, effort = msr_jnt_trq [Nm]), ``external_joint_torques``
   (effort = est_ext_jnt_trq [Nm]) and ``external_wrench`` (est_ext_tcp_ft, FRI order
-  Fx Fy Fz Tz Ty Tx reordered) -- once per real measurement, published straight from the FRI
-  thread after the answer is sent (rclpy publishers are thread-safe; no executor wake-up per
-  sample, which is what keeps the CPU low);
+  Fx Fy Fz Tz Ty Tx reordered) -- once per answered measurement, in order (a record the FRI
+  process could not hand over is counted in fri_status ``lost_records``);
 * publishes ``fri_status`` (DiagnosticArray, one status, key/values: state, command_mode, fresh,
   quality, counters, ...) at ``status_rate_hz`` and at once when state/quality/request change;
 * subscribes ``velocity_controller/commands`` (Float64MultiArray, 7 values [rad/s], joint order
-  A1 A2 E1 A3 A4 A5 A6 by position), taken by the FRI thread right before each answer (a polled
-  subscription, vm_msgs_py.polled: no executor wake-up per command, and a flood of commands
-  costs the answer one take of the newest); a bad one is rejected (logged at most once a second,
-  counted in fri_status ``rejected_commands``) and the arm holds.
+  A1 A2 E1 A3 A4 A5 A6 by position), a polled subscription (vm_msgs_py.polled: no executor
+  wake-up per command) taken on every measurement and every 0.6 ms between: the newest valid
+  command goes to the FRI process, which uses it for its next answer; a bad one is rejected
+  (logged at most once a second, counted in fri_status ``rejected_commands``) and the arm holds.
+  A flood of commands costs the ROS side takes, never the FRI answer.
 
 Whether the arm moves: fri_status ``command_mode`` is 'true' only while the KRC is in CMD (drives
 on) and the bridge integrates the commands; ``fresh`` is 'false' when the last measurement is
@@ -31,7 +33,6 @@ from __future__ import annotations
 
 import array
 import sys
-import threading
 import time
 
 import numpy as np
@@ -49,14 +50,14 @@ from vm_msgs_py.realtime import realtime_rest_of_process
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.topics import msg_class, publisher_qos_profile, qos_profile, topic_spec
 
-from vm_fri_mock.bridge import (BridgeConfigError, BridgeError, CommandGuard, CompliancePolicy, Cycle, FriRemote,
-                                KrlHandshake, RemoteConfig, robot_limits)
+from vm_fri_mock.bridge import (BridgeConfigError, BridgeError, CommandGuard, CompliancePolicy, CycleRecord,
+                                KrlHandshake, RemoteConfig, RemoteProcess, RemoteStatus, check_velocity,
+                                robot_limits)
 from vm_fri_mock.fri import DEFAULT_PORT, LBR_MNJ, FriQuality
 
 LWR_JOINTS = ['a1', 'a2', 'e1', 'a3', 'a4', 'a5', 'a6']
-# The FRI thread must get the GIL back within a fraction of a 1..2 ms cycle when it wakes; with
-# CPython's default 5 ms a callback running in the executor thread can hold it past the deadline.
-GIL_SWITCH_INTERVAL_S = 2e-4
+# The fri-link thread should get the GIL back within a fraction of a cycle when a record arrives.
+GIL_SWITCH_INTERVAL_S = 5e-4
 _PORT = ParameterDescriptor(integer_range=[IntegerRange(from_value=0, to_value=65535, step=1)])
 _NUMBERS = ParameterDescriptor(dynamic_typing=True)   # 1 or 7 numbers, ints accepted, checked below
 _EMPTY = np.empty(0)
@@ -115,21 +116,20 @@ class FriBridgeNode(Node):
         policy = self._checked(CompliancePolicy, stiffness, n=LBR_MNJ, **compliance[1]) if compliance[0] else None
         self.msgs = _Messages(self)
         self._source_said = False
-        self._status_lock = threading.Lock()
+        self.failure: str | None = None       # set when the FRI process ends: the node stops, exit code 1
         name, cls, qos = _relative('velocity_commands')
         self.commands = PolledSubscription(self, cls, name, qos)
         try:
-            self.remote = self._checked(FriRemote, self._checked(RemoteConfig, **config), guard, policy,
-                                        on_cycle=self._on_cycle, clock_ns=lambda: self.get_clock().now().nanoseconds,
-                                        take_commands=self._take_commands)
+            self.remote = self._checked(RemoteProcess, self._checked(RemoteConfig, **config), guard, policy,
+                                        on_record=self.msgs.publish_cycle, on_status=self._publish_status,
+                                        poll_commands=self._take_commands, on_exit=self._on_fri_process_exit,
+                                        status_rate_hz=status_rate_hz)
         except OSError as err:
             self.commands.destroy()
             raise InvalidParameterValueException('port', config['port'],
                                                  f'cannot bind {config["bind_host"]}:{config["port"]}: {err}') from None
-        self.create_timer(1.0 / status_rate_hz, self._publish_status)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.remote.start()
-        time.sleep(0.01)       # the thread sets its scheduling first thing
         if self.remote.realtime_error:
             self.get_logger().warning(f'FRI thread keeps normal scheduling: {self.remote.realtime_error}')
         self.get_logger().info(
@@ -149,33 +149,35 @@ class FriBridgeNode(Node):
         except BridgeConfigError as err:
             raise InvalidParameterValueException(err.name, err.value, err.reason) from None
 
-    def _take_commands(self) -> None:   # FRI thread, before each answer
+    def _take_commands(self) -> None:   # fri-link thread, on each record and between
+        """Every waiting command, checked in order; the newest valid one after the last bad one goes on."""
+        newest = None
         while (got := self.commands.take()) is not None:
-            self._on_command(got.msg, time.monotonic_ns() - (time.time_ns() - got.received_ns))
-
-    def _on_command(self, msg, received_mono_ns: int | None = None) -> None:
-        try:
-            dq = msg_to_float64_array(msg, check_finite=False)
-            self.remote.submit_velocity(dq, received_mono_ns)   # counts and holds on a rejected command itself
-        except VmMsgsError as err:                   # a layout that does not fit its data
-            self.remote.reject(err)
-            self._warn_rejected(err)
-        except BridgeError as err:
-            self._warn_rejected(err)
+            try:
+                dq = check_velocity(msg_to_float64_array(got.msg, check_finite=False), LBR_MNJ)
+            except (VmMsgsError, BridgeError) as err:    # a layout that does not fit, NaN, wrong length
+                newest = None
+                self.remote.reject(err)
+                self._warn_rejected(err)
+                continue
+            newest = dq, got.received_ns
+        if newest is not None:
+            dq, received_ns = newest
+            self.remote.submit_velocity(dq, time.monotonic_ns() - (time.time_ns() - received_ns))
 
     def _warn_rejected(self, err: Exception) -> None:
         self.get_logger().warning(f'{err} (rejected so far: {self.remote.rejected_commands})',
                                   throttle_duration_sec=1.0)
 
-    def _on_cycle(self, cycle: Cycle) -> None:   # FRI thread, after the answer went out
-        self.msgs.publish_cycle(cycle)
-        if cycle.changed:
-            self._publish_status()
+    def _on_fri_process_exit(self, why: str) -> None:   # fri-link thread
+        self.get_logger().fatal(f'{why}: the arm gets no answers, the bridge stops')
+        self.failure = why
 
-    def _publish_status(self) -> None:
-        with self._status_lock:      # the timer and the FRI thread (on a change) both publish: in order
-            status = self.remote.status()
-            self.msgs.publish_status(status, self.stale_after_s)
+    def _publish_status(self, status: RemoteStatus) -> None:   # fri-link thread, in the order sent
+        r = self.remote
+        self.msgs.publish_status(status, self.stale_after_s, {
+            'lost_records': r.lost_records, 'link_errors': r.link_errors,
+            'undelivered_commands': r.undelivered_commands, 'link_last_error': r.last_error})
         if status.krc_source is not None and not self._source_said:   # said after the publish: no delay
             self._source_said = True
             how = 'krc_port' if self.remote.config.krc_port else 'the first measurement heard; set krc_port to fix it'
@@ -192,7 +194,7 @@ class FriBridgeNode(Node):
 
     def destroy_node(self) -> None:
         if hasattr(self, 'remote'):
-            self.remote.stop()   # the FRI thread publishes: stop it before the publishers go
+            self.remote.stop()   # the fri-link thread publishes: stop it before the publishers go
         if hasattr(self, 'msgs'):
             self.msgs.joints_tap.close()   # the recorder gets the last joint states too
         if hasattr(self, 'commands'):
@@ -220,21 +222,20 @@ class _Messages:
         self.joints_tap = TapWriter(node, 'joint_states')   # the recorder's copy, in batches
         self.every, self.count = node.external_every, 0
 
-    def publish_cycle(self, cycle: Cycle) -> None:
-        data, (sec, nanosec) = cycle.msr.data, divmod(cycle.stamp_ns, 1_000_000_000)
+    def publish_cycle(self, cycle: CycleRecord) -> None:
+        sec, nanosec = divmod(cycle.stamp_ns, 1_000_000_000)
         js, ext, w = self.joints, self.ext, self.wrench
         for msg in (js, ext, w):   # every message of one measurement carries its stamp
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-        if cycle.dq_msr is not None:   # the steady state: serialized once, refilled in place
+        if cycle.dq is not None:   # the steady state: serialized once, refilled in place
             cdr = self.joints_cdr
             cdr.stamp(cycle.stamp_ns)
-            cdr.fill('position', data.msr_jnt_pos)
-            cdr.fill('velocity', cycle.dq_msr)
-            cdr.fill('effort', data.msr_jnt_trq)
+            cdr.fill('position', cycle.q)
+            cdr.fill('velocity', cycle.dq)
+            cdr.fill('effort', cycle.tau)
             sent = cdr.bytes()
         else:
-            js.position, js.effort, js.velocity = \
-                _doubles(data.msr_jnt_pos), _doubles(data.msr_jnt_trq), _doubles(_EMPTY)
+            js.position, js.effort, js.velocity = _doubles(cycle.q), _doubles(cycle.tau), _doubles(_EMPTY)
             sent = serialize_exact(js)   # the first sample of a run: no velocity yet
         self.pubs['joint_states'].publish(sent)
         self.joints_tap.add(sent)
@@ -242,14 +243,14 @@ class _Messages:
         if self.count < self.every:
             return
         self.count = 0
-        ext.effort = _doubles(data.est_ext_jnt_trq)
-        fx, fy, fz, tz, ty, tx = data.est_ext_tcp_ft.tolist()   # FRI order Fx Fy Fz Tz Ty Tx
+        ext.effort = _doubles(cycle.tau_ext)
+        fx, fy, fz, tz, ty, tx = cycle.wrench.tolist()   # FRI order Fx Fy Fz Tz Ty Tx
         f, t = w.wrench.force, w.wrench.torque
         f.x, f.y, f.z, t.x, t.y, t.z = fx, fy, fz, tx, ty, tz
         self.pubs['external_joint_torques'].publish(ext)
         self.pubs['external_wrench'].publish(w)
 
-    def publish_status(self, s, stale_after_s: float) -> None:
+    def publish_status(self, s: RemoteStatus, stale_after_s: float, link: dict) -> None:
         age = s.last_measurement_age_s
         fresh = age is not None and age <= stale_after_s
         state = s.state.name if s.state is not None else 'NONE'
@@ -263,6 +264,7 @@ class _Messages:
                   'quality': s.quality.name if s.quality is not None else 'NONE',
                   'control': s.control.name if s.control is not None else 'NONE'}
         values.update((k, v) for k, v in vars(s).items() if k not in values)
+        values.update(link)
         status = DiagnosticStatus(level=level, name=self.status_name, message=f'{text}; quality {values["quality"]}',
                                   hardware_id=f'{self.node.arm} FRI', values=[
                                       KeyValue(key=k, value=_text(v)) for k, v in values.items()])

@@ -33,3 +33,7 @@ class CommandRejectedError(BridgeError, ValueError):
         super().__init__(f'velocity command rejected, arm holds position: {reason}')
         self.reason = reason
         self.value = value
+
+
+class RemoteProcessError(BridgeError, RuntimeError):
+    """The bridge's FRI process could not start, or ended while the node ran."""
