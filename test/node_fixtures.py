@@ -171,11 +171,19 @@ def fifo_allowed() -> bool:
 
 
 def thread_policies(pid: int) -> dict[int, tuple[int, int]]:
-    """thread id -> (policy, priority) of every thread of a process."""
+    """thread id -> (policy, priority) of every thread of a process and of the processes it started
+    (the bridge's FRI process holds its cyclic thread)."""
     out = {}
-    for tid in os.listdir(f'/proc/{pid}/task'):
+    try:
+        tids = os.listdir(f'/proc/{pid}/task')
+    except OSError:
+        return out
+    for tid in tids:
         try:
             out[int(tid)] = (os.sched_getscheduler(int(tid)), os.sched_getparam(int(tid)).sched_priority)
+            with open(f'/proc/{pid}/task/{tid}/children') as f:
+                for child in f.read().split():
+                    out.update(thread_policies(int(child)))
         except (ProcessLookupError, OSError):
             continue
     return out

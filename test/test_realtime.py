@@ -1,5 +1,6 @@
 """Real-time scheduling of whole node processes: vm-fri-bridge and vm-fri-mock with realtime_priority
-put their cyclic thread at that SCHED_FIFO priority and every other thread (executor, DDS) 5 below, so
+put their cyclic thread at that SCHED_FIFO priority (the bridge's is in its FRI process) and every other
+thread (executor, DDS, the FRI process's main thread) 5 below, so
 that no thread holding the GIL the cyclic one needs waits behind ordinary processes. Real processes:
 the test process itself must stay as it is. Where the user may not use SCHED_FIFO, the nodes say so."""
 

@@ -46,7 +46,7 @@ from vm_fri_mock.bridge.compliance import CompliancePolicy
 from vm_fri_mock.bridge.errors import BridgeConfigError, CommandRejectedError, RemoteProcessError
 from vm_fri_mock.bridge.remote import Cycle, FriRemote, RemoteConfig, RemoteStatus
 from vm_fri_mock.fri import LBR_MNJ
-from vm_msgs_py.realtime import REST_BELOW, make_thread_realtime, name_this_thread
+from vm_msgs_py.realtime import name_this_thread, realtime_rest_of_process
 
 __all__ = ['CycleRecord', 'RemoteProcess', 'RemoteProcessError']
 
@@ -394,9 +394,7 @@ def child_main(link_fd: int, commands_fd: int) -> int:
     sys.setswitchinterval(2e-4)      # the FRI thread gets the GIL back within a fraction of a cycle
     fri.remote.start()
     time.sleep(0.01)                 # the thread sets its scheduling first thing
-    priority = fri.remote.config.realtime_priority
-    if priority > 0:
-        make_thread_realtime(max(1, priority - REST_BELOW))
+    realtime_rest_of_process(fri.remote.config.realtime_priority)   # main and library threads, 5 below
     gc.collect()
     gc.freeze()                      # no full collection over start-up's objects in a 2 ms cycle
     fri.sender.uncork(b'K' + pickle.dumps(('ready', fri.remote.port, fri.remote.realtime_error)))
