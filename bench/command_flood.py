@@ -108,11 +108,6 @@ def main() -> int:
     ap.add_argument('--seconds', type=float, default=4.0, help='[s] per phase (the flood takes 2 s of it)')
     ap.add_argument('--flood', type=int, default=20000, help='commands in the 2 s flood')
     args = ap.parse_args()
-    if args.krc_priority:
-        try:          # the KRC's own latency must not be measured: it runs real-time, as the mock does
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.krc_priority))
-        except PermissionError:
-            print('[command_flood] SCHED_FIFO refused: the KRC side runs at normal priority', file=sys.stderr)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(('127.0.0.1', 0))
     probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -126,6 +121,11 @@ def main() -> int:
     pub = subprocess.Popen([sys.executable, '-c', PUBLISHER, f'{args.seconds}:{quiet}', f'2.0:{args.flood}',
                             f'{args.seconds - 2.0}:{int(500 * (args.seconds - 2.0))}', f'{args.seconds}:{quiet}'],
                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    if args.krc_priority:
+        try:   # after the children started (they would inherit it): the KRC's own latency is not measured
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.krc_priority))
+        except PermissionError:
+            print('[command_flood] SCHED_FIFO refused: the KRC side runs at normal priority', file=sys.stderr)
     try:
         run_krc(sock, ('127.0.0.1', bridge_port), 3.0, 0)            # the bridge up, command mode asked
         assert pub.stdout.readline().strip() == 'ready'
