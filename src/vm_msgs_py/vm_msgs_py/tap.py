@@ -37,9 +37,10 @@ __all__ = ['TAP_SUFFIX', 'TAP_TYPE', 'TAP_QOS', 'TapWriter', 'tap_topic', 'pack_
 
 TAP_SUFFIX = '_tap'
 TAP_TYPE = 'std_msgs/msg/UInt8MultiArray'
-# reliable and deep: a recorder that falls behind gets every batch (100 batches: 2 s at 500 Hz);
-# transient local: one that discovers the publisher late still gets its first 2 s
-TAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+# reliable and deep: a recorder that falls behind gets every batch (500 batches: 10 s at 500 Hz);
+# transient local: one that discovers the publisher late still gets its first 10 s (a busy start-up
+# was seen to take 2.1 s to discover a bridge, when 2 s were kept: its first 60 states were lost)
+TAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 BATCH_MESSAGES = 10        # 50 batches a second from a 500 Hz stream
 BATCH_MAX_AGE_S = 0.05     # a slower stream is flushed at least this often (checked when a message comes)
