@@ -18,6 +18,8 @@
     krl.monitor_value: 0            # value that requests monitor mode (friStop) / acknowledges a drop
     krl.request_timeout_s: 2.0      # [s] a request not granted this long is withdrawn for rearm_s and repeated
     krl.rearm_s: 0.1                # [s] monitor_value sent after a forced drop or an ungranted request
+    krl.scheme_index: -1            # [-1..15] user int carrying the control scheme for the KRL program; -1 = none
+    krl.scheme_value: 30            # 10 joint position | 30 joint impedance (with scheme_index >= 0; the flags follow it)
     # -- joint impedance (cmd_flags JNTPOS|JNTSTIFF|JNTDAMP|JNTTRQ = 0x35; JNTPOS only if the KRC is in position control) --
     jnt_stiffness: [1000.0]         # [Nm/rad] nominal joint stiffness, 0..5000
     jnt_damping: [0.7]              # [1] normalised joint damping, 0..1

@@ -90,7 +90,8 @@ class FriBridgeNode(Node):
             jnt_stiffness=stiffness, jnt_damping=p('jnt_damping', [0.7] * LBR_MNJ, _NUMBERS),
             auto_command=p('auto_command', True), min_command_quality=p('min_command_quality', 'OK'),
             handshake=(p('krl.index', 0), p('krl.command_value', 1), p('krl.monitor_value', 0),
-                       p('krl.request_timeout_s', 2.0), p('krl.rearm_s', 0.1)),
+                       p('krl.request_timeout_s', 2.0), p('krl.rearm_s', 0.1), p('krl.scheme_index', -1),
+                       p('krl.scheme_value', 30)),
             velocity_cutoff_hz=p('velocity_cutoff_hz', 0.0), realtime_priority=p('realtime_priority', 0))
         compliance = p('compliance.enabled', False), dict(
             torque_threshold=p('compliance.torque_threshold', [20.0, 20.0, 15.0, 15.0, 10.0, 5.0, 5.0], _NUMBERS),

@@ -13,7 +13,8 @@ and publishes ground truth and a status for tests and plots:
 Parameters (defaults: vm_fri_mock.krc.config): cycle_s [s], open_delay_s [s], seed, arms (names);
 per arm ``<arm>.robot``, ``<arm>.q_init`` [rad], ``<arm>.base.xyz`` [m], ``<arm>.base.rpy`` [rad],
 ``<arm>.local_host``, ``<arm>.local_port`` (0 = free), ``<arm>.remote_host``, ``<arm>.remote_port``
-(49938 + index), ``<arm>.control`` (jnt_imp | position), ``<arm>.mon_stiffness`` [Nm/rad],
+(49938 + index), ``<arm>.control`` (jnt_imp | position), ``<arm>.krl_program`` (vm | stanford: the
+KRL program the KRC runs, krc/state_machine.py and krc/krl_stanford.py), ``<arm>.mon_stiffness`` [Nm/rad],
 ``<arm>.mon_damping``, ``<arm>.armature`` [kg m^2]; ``coupling.mode`` (none | spring | compression),
 ``coupling.stiffness_n_m``, ``coupling.damping_n_s_m``, ``coupling.rest_length_m`` (< 0: the distance at
 start), ``coupling.substeps``; ``quality.window`` [cycles], ``quality.ok_miss_rate``,

@@ -41,30 +41,18 @@ The answer (FRI rules of shared/fri/FRI_LAYOUT.md):
 KRL handshake (how the remote asks the KRL program to switch modes): ``cmd.krl.int_data[index]``
 (KRL ``$FRI_FRM_INT[index + 1]``) carries ``command_value`` (default 1) while the remote wants
 command mode -- ``auto_command`` on and quality >= ``min_command_quality`` (OK), or already in
-command mode with quality >= BAD -- else ``monitor_value`` (default 0). Every other user value
-is 0. A request not granted within ``request_timeout_s`` (2 s), and a drop out of CMD the remote
+command mode with quality >= BAD -- else ``monitor_value`` (default 0). With ``scheme_index`` >= 0
+the control scheme ``scheme_value`` goes in ``int_data[scheme_index]`` on every answer (the
+Stanford FRI Library's program reads ``$FRI_FRM_INT[15]`` = 10 joint position / 30 joint impedance
+before friStart; config/params/fri_bridge_stanford.yaml) and the flags are that scheme's. Every
+other user value is 0. A request not granted within ``request_timeout_s`` (2 s), and a drop out of CMD the remote
 did not ask for, are followed by ``monitor_value`` for ``rearm_s`` (0.1 s) before the next request:
 that acknowledges a latched refusal/drop (the KRC mock's rule: it waits for one 0) and gives KRL a
 fresh edge. KRL's reply ``msr.krl.int_data`` (``$FRI_TO_INT[]``; the mock puts the FRI state in
 [0] and the reason of its last refusal/drop in [1]) is reported in fri_status (``krl_ack``,
 ``krl_int_data``); the mode itself is read from ``msr.intf.state`` only. This is the convention
-the KRC mock implements (vm_fri_mock/krc/state_machine.py). A KRL program that follows it::
-
-    DECL INT ret
-    ret = friOpen(2)                         ; 2 ms cycle, FRI state MON
-    WAIT FOR $FRI_QUAL >= #OK                ; the remote answers, link quality good
-    $STIFFNESS.STRATEGY = 30                 ; joint impedance (FRI_CTRL_JNT_IMP; 20 is Cartesian), set in MON
-    $STIFFNESS.COMMIT = TRUE
-    LOOP
-      IF ($FRI_STATE == #MON) AND ($FRI_FRM_INT[1] == 1) AND ($FRI_QUAL >= #OK) THEN
-        ret = friStart(1.0)                  ; -> CMD, the remote now moves the arm
-      ENDIF
-      IF ($FRI_STATE == #CMD) AND ($FRI_FRM_INT[1] == 0) THEN
-        ret = friStop()                      ; -> MON, the arm holds
-      ENDIF
-      $FRI_TO_INT[1] = $FRI_STATE            ; echo the mode (shown as krl_ack)
-      WAIT SEC 0.012
-    ENDLOOP
+the KRC mock implements (vm_fri_mock/krc/state_machine.py); the KRL program that follows it, for a
+real KRC, is config/krl/vm_fri.src.
 
 No ROS in here: sockets, numpy and the codec; tests drive it with a fake KRC and sockets alone.
 """
@@ -101,6 +89,7 @@ _MAX_SEQ_GAP = 50       # measurements lost before the velocity estimate restart
 _SO_TIMESTAMPNS = getattr(socket, 'SO_TIMESTAMPNS', 35)   # Linux; the socket module does not name it
 _TIMESPEC = struct.Struct('@qq')                          # struct timespec on 64-bit Linux
 _ANCILLARY_SIZE = socket.CMSG_SPACE(_TIMESPEC.size)
+SCHEME_FLAGS = {10: JNT_POS_FLAGS, 30: JNT_IMP_FLAGS}     # KrlHandshake.scheme_value -> cmd_flags
 
 
 @dataclass(frozen=True)
@@ -118,6 +107,8 @@ class KrlHandshake:
     monitor_value: int = 0
     request_timeout_s: float = 2.0    # [s]
     rearm_s: float = 0.1              # [s]
+    scheme_index: int = -1            # int_data index of the control scheme the KRL program sets; -1: none
+    scheme_value: int = 30            # 10 joint position, 30 joint impedance (the Stanford library's values)
 
     def __post_init__(self) -> None:
         for name in ('request_timeout_s', 'rearm_s'):
@@ -130,6 +121,17 @@ class KrlHandshake:
                 raise BridgeConfigError(f'krl.{name}', getattr(self, name), 'expected an int32')
         if self.command_value == self.monitor_value:
             raise BridgeConfigError('krl.command_value', self.command_value, 'must differ from krl.monitor_value')
+        if not -1 <= self.scheme_index < FRI_USER_SIZE or self.scheme_index == self.index:
+            raise BridgeConfigError('krl.scheme_index', self.scheme_index,
+                                    f'expected -1 (none) or 0..{FRI_USER_SIZE - 1}, not krl.index')
+        if self.scheme_index >= 0 and self.scheme_value not in SCHEME_FLAGS:
+            raise BridgeConfigError('krl.scheme_value', self.scheme_value, 'the bridge commands joint positions: '
+                                    '10 (joint position) or 30 (joint impedance); 20 (Cartesian) is not supported')
+
+    @property
+    def flags(self) -> Optional[int]:
+        """cmd_flags of the scheme asked for; None when the KRC's reported control mode decides."""
+        return SCHEME_FLAGS[self.scheme_value] if self.scheme_index >= 0 else None
 
 
 @dataclass(frozen=True)
@@ -444,7 +446,10 @@ class FriRemote:
             q_cmd = guard.sync(mirror)
             self._stepped_seq = seq
             if state != FriState.CMD:   # flags may change in monitor mode only
-                cmd.cmd.cmd_flags = JNT_POS_FLAGS if control == FriControl.POSITION else JNT_IMP_FLAGS
+                flags = self.config.handshake.flags
+                if flags is None:
+                    flags = JNT_POS_FLAGS if control == FriControl.POSITION else JNT_IMP_FLAGS
+                cmd.cmd.cmd_flags = flags
         elif (guard.q is not None and self._stepped_seq is not None
               and not 0 < (seq - self._stepped_seq) & 0xFFFF < 0x8000):
             q_cmd = guard.q             # a duplicated or overtaken measurement: the same command, no second step
@@ -465,6 +470,8 @@ class FriRemote:
         hs = self.config.handshake
         ints = self._zero_ints.copy()
         ints[hs.index] = hs.command_value if requesting else hs.monitor_value
+        if hs.scheme_index >= 0:
+            ints[hs.scheme_index] = hs.scheme_value
         head = cmd.head
         head.send_seq_count = next_seq(head.send_seq_count)
         head.refl_seq_count = msr.head.send_seq_count

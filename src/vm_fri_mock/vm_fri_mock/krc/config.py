@@ -17,7 +17,8 @@ are KrcConfigError naming the dotted key path. Schema, units in brackets, defaul
         local_port: 0          # its UDP port; 0 = a free one (KrcServer.local_address(arm) tells which)
         remote_host: 127.0.0.1 # where measurements go (the FRI bridge)
         remote_port: 49938     # = 49938 + arm index
-        control: jnt_imp       # jnt_imp (cmd_flags 0x35) | position (cmd_flags 0x01)
+        control: jnt_imp       # jnt_imp (cmd_flags 0x35) | position (cmd_flags 0x01); the start mode under krl_program stanford
+        krl_program: vm        # the KRL program the KRC runs: vm (state_machine.py) | stanford (krl_stanford.py)
         mon_stiffness: 1000.0  # [Nm/rad] scalar or 7: the KRL hold in OFF/MON, and position control
         mon_damping: 0.7       # [1] scalar or 7
         armature: 0.05         # [kg m^2] scalar or 7, added to diag M(q_init) (assumed rotor inertia)
@@ -51,9 +52,10 @@ DEFAULT_CYCLE_S = 0.002
 TOP_DEFAULTS = {'cycle_s': DEFAULT_CYCLE_S, 'open_delay_s': 0.05, 'seed': 0, 'realtime_priority': 0}
 ARM_DEFAULTS = {'robot': 'lwr4', 'base.xyz': [0.0] * 3, 'base.rpy': [0.0] * 3, 'q_init': [0.0] * LBR_MNJ,
                 'local_host': '127.0.0.1', 'local_port': 0, 'remote_host': '127.0.0.1', 'control': 'jnt_imp',
-                'mon_stiffness': 1000.0, 'mon_damping': 0.7, 'armature': 0.05}
+                'mon_stiffness': 1000.0, 'mon_damping': 0.7, 'armature': 0.05, 'krl_program': 'vm'}
 CYCLE_RANGE_S = (0.001, 0.02)
 CONTROLS = {'jnt_imp': FriControl.JNT_IMP, 'position': FriControl.POSITION}
+KRL_PROGRAMS = ('vm', 'stanford')       # state_machine.py (vm) and krl_stanford.py
 _TOKEN = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _MISSING = object()
 
@@ -156,6 +158,7 @@ class ArmConfig:
     mon_damping: np.ndarray = field(default_factory=lambda: np.full(LBR_MNJ, 0.7))
     armature: np.ndarray = field(default_factory=lambda: np.full(LBR_MNJ, 0.05))
     inertia: np.ndarray | None = None
+    krl_program: str = 'vm'
 
 
 @dataclass(frozen=True)
@@ -243,7 +246,8 @@ def _read_arm(r: Reader, name: str, index: int) -> ArmConfig:
         mon_stiffness=r.vector('mon_stiffness', LBR_MNJ, d['mon_stiffness'], 0.0, 5000.0, scalar=True),
         mon_damping=r.vector('mon_damping', LBR_MNJ, d['mon_damping'], 0.0, 1.0, scalar=True),
         armature=r.vector('armature', LBR_MNJ, d['armature'], 0.0, 100.0, scalar=True),
-        inertia=None if inertia is None else r.vector('inertia', LBR_MNJ, None, 1e-6, 100.0))
+        inertia=None if inertia is None else r.vector('inertia', LBR_MNJ, None, 1e-6, 100.0),
+        krl_program=r.string('krl_program', d['krl_program'], KRL_PROGRAMS))
     r.done()
     return cfg
 

@@ -35,6 +35,7 @@ from vm_fri_mock.krc.config import ArmConfig, KrcConfig
 from vm_fri_mock.krc.errors import KrcConfigError
 from vm_fri_mock.krc.quality import RING as _RING
 from vm_fri_mock.krc.quality import Answer, QualityMonitor
+from vm_fri_mock.krc.krl_stanford import StanfordKrl
 from vm_fri_mock.krc.state_machine import KrcStateMachine
 from vm_fri_mock.krc.stats import ArmStats
 
@@ -66,8 +67,9 @@ class ArmEndpoint:
             raise KrcConfigError(f'arms.{arm.name}.q_init', arm.q_init.tolist(),
                                  f'joint {int(outside[0])} outside the limits of {arm.robot}')
         self.sim = ArmSim(self.model, arm.q_init, arm.armature, arm.inertia)
-        self.sm = KrcStateMachine(arm, self.model.q_lower, self.model.q_upper, self.model.dq_max,
-                                  self.model.tau_max, krc.cycle_s, krc.limits, krc.quality, self.stats, log)
+        program = StanfordKrl if arm.krl_program == 'stanford' else KrcStateMachine
+        self.sm = program(arm, self.model.q_lower, self.model.q_upper, self.model.dq_max,
+                          self.model.tau_max, krc.cycle_s, krc.limits, krc.quality, self.stats, log)
         self.quality = QualityMonitor(krc.quality)
         self.remote = (socket.gethostbyname(arm.remote_host), arm.remote_port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -172,7 +174,8 @@ class ArmEndpoint:
         self.seq = next_seq(self.seq)
         sim, sm, q, m = self.sim, self.sm, self.quality, self._msr
         m.send_seq_count, m.refl_seq_count = self.seq, self.remote_seq
-        m.int_data[0], m.int_data[1] = int(sm.state), int(sm.last_reason)
+        sm.report(m.int_data)
+        m.control = sm.control
         m.bool_data = 1 if sm.latched else 0
         m.timestamp, m.state, m.quality = t_s, sm.state, q.quality
         m.answer_rate, m.latency, m.jitter, m.miss_rate, m.miss_counter = q.statistics()

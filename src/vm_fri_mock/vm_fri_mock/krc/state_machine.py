@@ -82,6 +82,7 @@ class Reason(IntEnum):
     TORQUE_LIMIT = 6
     FLAGS = 7
     MIRROR = 8
+    SCHEME = 9          # a control scheme the mock cannot simulate (krl_stanford: Cartesian impedance, unknown)
 
 
 _NO_REASON = Reason.NONE
@@ -100,9 +101,10 @@ class KrcStateMachine:
                  stats: ArmStats, log: Callable[[str, str], None]) -> None:
         self.arm, self.limits, self.stats, self.log = arm, limits, stats, log
         self.q_lower, self.q_upper, self.tau_max = q_lower, q_upper, tau_max
+        self.cycle_s = cycle_s
         self.max_step = dq_max * cycle_s                       # [rad] per cycle
         self.min_for_cmd = quality.min_for_cmd
-        self.flags = JNT_IMP_FLAGS if arm.control == FriControl.JNT_IMP else JNT_POS_FLAGS
+        self.set_control(arm.control)
         self.state = FriState.OFF
         self.krl_jnt_pos = np.array(arm.q_init, dtype=np.float64)   # msr.cmd_jnt_pos
         self.fri_offset = np.zeros_like(self.krl_jnt_pos)           # msr.cmd_jnt_pos_fri_offset
@@ -116,11 +118,20 @@ class KrcStateMachine:
         self._mirror_logged = False
         # The every-cycle checks compare Python lists (a numpy reduction costs ~1.3 us on 7 values).
         self._q_lower, self._q_upper, self._tau_max = q_lower.tolist(), q_upper.tolist(), tau_max.tolist()
-        self._checks = tuple(bool(self.flags & f) for f in (CmdFlags.JNTSTIFF, CmdFlags.JNTDAMP, CmdFlags.JNTTRQ))
         self._allowed_cycles = 0
         self._allowed = self._allowed_list = None
         self._target_of: tuple = ()                             # (krl_jnt_pos, fri_offset) of _target
         self._target: np.ndarray | None = None
+
+    def set_control(self, control: FriControl) -> None:
+        """The KRC's control mode (msr.robot.control) and the cmd_flags it takes; in MON only."""
+        self.control = control
+        self.flags = JNT_IMP_FLAGS if control == FriControl.JNT_IMP else JNT_POS_FLAGS
+        self._checks = tuple(bool(self.flags & f) for f in (CmdFlags.JNTSTIFF, CmdFlags.JNTDAMP, CmdFlags.JNTTRQ))
+
+    def report(self, int_data: np.ndarray) -> None:
+        """KRL's $FRI_TO_INT[] in the measurement: [0] the FRI state, [1] the last refusal/drop reason."""
+        int_data[0], int_data[1] = int(self.state), int(self.last_reason)
 
     @property
     def target(self) -> np.ndarray:
