@@ -82,7 +82,8 @@ def build_node(node: launch_spec.NodeSpec, context: Any, params_dir) -> Node:
 class Probe(Node):
     """Records what the suite publishes, each sample with its monotonic receive time [s].
 
-    ``errors`` (t, row of /vm_controller/errors), ``reference`` (t, x0_ref), ``joints[arm]``
+    ``errors`` (t, row of /vm_controller/errors), ``reference`` (t, x0_ref), ``perturbation`` (t, the
+    velocity perturbation the controller applied, arm 1's joints then arm 2's), ``joints[arm]``
     (t, q), ``commands[arm]`` (t, dq), ``truth[arm]`` (t, q: the KRC mock's ground truth),
     ``status[arm]`` (the newest fri_status values), for the arms asked for (each subscription costs
     this process CPU at 500 Hz: ask only for what a test reads). ``on_error``
@@ -96,6 +97,7 @@ class Probe(Node):
         self.on_error = on_error
         self.errors: list[tuple[float, np.ndarray]] = []
         self.reference: list[tuple[float, np.ndarray]] = []
+        self.perturbation: list[tuple[float, np.ndarray]] = []   # the controller's applied, both arms
         self.joints: dict[str, list[tuple[float, np.ndarray]]] = {arm: [] for arm in joints}
         self.commands: dict[str, list[tuple[float, np.ndarray]]] = {arm: [] for arm in commands}
         self.truth: dict[str, list[tuple[float, np.ndarray]]] = {arm: [] for arm in truth}   # the KRC mock's
@@ -105,6 +107,9 @@ class Probe(Node):
                                  qos_profile('default', deep))
         self.create_subscription(JointState, topic_name('mechanism_reference'),
                                  lambda m: self._add(self.reference, np.array(m.position)), qos_profile('default', deep))
+        self.create_subscription(JointState, topic_name('perturbation'),
+                                 lambda m: self._add(self.perturbation, np.array(m.velocity)),
+                                 qos_profile('default', deep))
         for arm in joints:
             self.create_subscription(JointState, topic_name('joint_states', arm),
                                      lambda m, arm=arm: self._add(self.joints[arm], np.array(m.position)),

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 
 from conftest import CONFIG
 from vm_control import plots
@@ -20,8 +21,13 @@ PUSH_M = 0.002          # [m] arm 2's flange moved away from arm 1 during part o
 
 @pytest.fixture(scope='module')
 def exp2_run(tmp_path_factory):
+    """Experiment 2 in the ideal simulation, without its perturbations: the hold is exact."""
     out = tmp_path_factory.mktemp('exp2')
-    assert vm_sim([str(EXP2), '--duration', '12', '--out', str(out), '--quiet']) == 0
+    data = yaml.safe_load(EXP2.read_text())
+    del data['perturbations']
+    unperturbed = out.parent / 'exp2_unperturbed.yaml'
+    unperturbed.write_text(yaml.safe_dump(data))
+    assert vm_sim([str(unperturbed), '--duration', '12', '--out', str(out), '--quiet']) == 0
     return out
 
 
@@ -73,4 +79,5 @@ def test_vm_plot_writes_the_hold_into_metrics_and_the_figure(exp2_run, tmp_path)
     assert m['grasp_position_max_m'] < 1e-4 and m['grasp_samples'] == 5500     # fixed bases: every step scored
     assert any(line.startswith('hold (6.') and 'tool distance 275.00 mm' in line for line in plots.summary(m)), \
         plots.summary(m)
-    assert (tmp_path / 'hold.png').read_bytes()[:4] == b'\x89PNG'
+    assert (tmp_path / 'fig9_hold.png').read_bytes()[:4] == b'\x89PNG'
+    assert sorted(p.name for p in tmp_path.glob('*.png')) == ['fig9_hold.png']   # experiment 2's figure only

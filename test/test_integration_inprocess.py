@@ -223,10 +223,17 @@ def test_exp2_holds_the_tool_distance_within_a_millimetre(ros_context, spin_node
     hold_value = float(np.median(distance))
     deviation = np.abs(distance - hold_value)
     kept = outside(t1, windows)
-    perturbation, = [f for f in faults(suite) if f['type'] == 'velocity_perturbation']
-    hold_mock = suite.mock_time_of(np.array([holding[0], holding[-1]]))
-    print(f'  hold phase {hold_mock[0]:.2f}-{hold_mock[1]:.2f} s mock time (arm-2 perturbation '
-          f'{perturbation["start_s"]:g}-{perturbation["start_s"] + perturbation["duration_s"]:g} s), '
+    # the perturbation the controller applied: arm 2's joints 1-4 only, within the hold, at its amplitude
+    spec, = sc.perturbations
+    t_p, applied = probe.series('perturbation', since=suite.t_cmd)
+    nonzero = np.abs(applied).max(axis=1) > 0.0
+    assert nonzero.any(), 'no perturbation applied'
+    n1 = sc.arm1.model.nq
+    assert not applied[:, :n1].any() and not applied[:, n1 + 4:].any(), 'a joint other than arm 2\'s 1-4 perturbed'
+    assert holding[0] <= t_p[nonzero].min() and t_p[nonzero].max() <= holding[-1] + 0.1, 'perturbed outside the hold'
+    assert np.abs(applied).max() <= spec.amplitude_rad_s.max() + 1e-12
+    print(f'  hold {holding[-1] - holding[0]:.2f} s, arm-2 perturbation applied {t_p[nonzero].min() - holding[0]:.2f}-'
+          f'{t_p[nonzero].max() - holding[0]:.2f} s into it (peak {np.abs(applied).max():.4f} rad/s), '
           f'{len(t1)} joint-state pairs ({int(kept.sum())} kept): '
           f'tool distance {hold_value * 1e3:.3f} mm (reference {grasp_z * 1e3:.3f} mm), deviation max '
           f'{(deviation[kept].max() if kept.any() else np.nan) * 1e3:.3f} mm (raw {deviation.max() * 1e3:.3f} mm)')

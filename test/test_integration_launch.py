@@ -214,7 +214,7 @@ def test_vm_plot_makes_the_figures_and_metrics(launched, tmp_path):
     done = subprocess.run([str(BIN / 'vm-plot'), str(bag), '--out', str(out)], stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, text=True, timeout=120)
     assert done.returncode == 0, done.stdout
-    for name in ('base_motion.png', 'task.png', 'hold.png', 'snapshots.png'):
+    for name in ('fig2_base_motion.png', 'fig3_task.png', 'fig4_snapshots.png'):   # the simulation's figures
         assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
     metrics = json.loads((out / 'metrics.json').read_text())
     print(f'\n[vm-plot] grasp at every joint state: RMS {metrics["grasp_position_rms_m"] * 1e3:.3f} mm, '

@@ -23,10 +23,13 @@ def sim_run(tmp_path_factory):
 def test_figures_and_metrics_from_a_sim_run(sim_run, tmp_path):
     out = tmp_path / 'plots'
     assert plots.main([str(sim_run), '--out', str(out), '--scenario', str(SIM)]) == 0
-    for name in ('base_motion.png', 'task.png', 'hold.png', 'snapshots.png'):
+    for name in ('fig2_base_motion.png', 'fig3_task.png', 'fig4_snapshots.png'):   # the simulation's figures
         data = (out / name).read_bytes()
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000, name
+    assert sorted(p.name for p in out.glob('*.png')) == ['fig2_base_motion.png', 'fig3_task.png', 'fig4_snapshots.png']
     m = json.loads((out / 'metrics.json').read_text())
+    assert m['kind'] == 'simulation' and m['figures'] == ['fig2_base_motion.png', 'fig3_task.png', 'fig4_snapshots.png']
+    assert plots.summary(m)[0] == 'figures (simulation run): fig2_base_motion.png, fig3_task.png, fig4_snapshots.png'
     sim_m = json.loads((sim_run / 'metrics.json').read_text())
     # the plot metrics are recomputed from the trajectories alone and agree with vm-sim's (its every step a tick)
     assert m['task_rms_at_ticks_m'] == pytest.approx(sim_m['task_rms_m'], rel=1e-3)
@@ -35,13 +38,14 @@ def test_figures_and_metrics_from_a_sim_run(sim_run, tmp_path):
     assert m['task_samples_at_ticks'] == 1000                  # 3 s at 500 Hz, after the 1 s settle
     # a vm-sim run records no odometry: with arm 2 on the mobile base the grasp is not scored, and says so
     assert 'no /base/odom' in m['grasp_not_scored'] and 'grasp_position_rms_m' not in m
-    assert plots.summary(m)[0].startswith('grasp error at every joint state: not scored: ')
+    assert plots.summary(m)[1].startswith('grasp error at every joint state: not scored: ')
+    assert not any(line.startswith('hold') for line in plots.summary(m))
     assert not any(key in m for key in ('task_rms_m', 'task_max_m', 'closure_max_m', 'closure_max_rad'))
 
 
 def test_without_scenario_no_snapshots(sim_run, tmp_path):
     assert plots.main([str(sim_run), '--out', str(tmp_path)]) == 0
-    assert not (tmp_path / 'snapshots.png').exists() and (tmp_path / 'task.png').exists()
+    assert not (tmp_path / 'fig4_snapshots.png').exists() and (tmp_path / 'fig3_task.png').exists()
 
 
 def test_missing_run_is_a_clear_error(tmp_path, capsys):

@@ -57,6 +57,12 @@ def bag(tmp_path_factory):
                        arrays_to_joint_state(LWR, Q, np.full(7, 0.01), stamp_ns=t_ns), t_ns)
                 _write(w, 'velocity_commands', arm, 'std_msgs/msg/Float64MultiArray',
                        float64_array_to_msg(np.zeros(7)), t_ns)
+            if k % 5 == 0:                        # what the controller applied, at its state rate
+                applied = np.zeros(14)
+                applied[7:11] = 0.03 * np.sin(k * 0.01 * 2 * np.pi)
+                _write(w, 'perturbation', None, 'sensor_msgs/msg/JointState',
+                       arrays_to_joint_state([f'{a}/{j}' for a in ('arm1', 'arm2') for j in LWR], dq=applied,
+                                             stamp_ns=t_ns), t_ns)
     return path
 
 
@@ -69,14 +75,19 @@ def test_run_from_bag_decodes_every_series(bag):
     np.testing.assert_allclose(run.closure_actual.stamps, np.arange(500) * 0.01, atol=1e-9)
     assert run.joints['arm1'].names == LWR and run.joints['arm2'].values.shape == (500, 7)
     assert run.topic_rates_hz[topic_name('joint_states', 'arm1')] == pytest.approx(100.0, rel=1e-6)
-    # measured 0.01 rad/s, commanded 0: the perturbation seen on arm 2
-    np.testing.assert_allclose(run.perturbations['arm2'].values, 0.01)
+    # the perturbation the controller applied, per arm, its joints by name
+    p2 = run.perturbations['arm2']
+    assert p2.names == LWR and len(p2) == 100 and not run.perturbations['arm1'].values.any()
+    expected = 0.03 * np.sin(np.arange(0, 500, 5) * 0.01 * 2 * np.pi)
+    np.testing.assert_allclose(p2.values[:, :4], np.repeat(expected[:, None], 4, axis=1))
+    assert not p2.values[:, 4:].any()
 
 
 def test_vm_plot_on_a_bag_writes_figures_and_recomputed_metrics(bag, tmp_path):
     assert plots.main([str(bag), '--out', str(tmp_path)]) == 0
-    for name in ('base_motion.png', 'task.png', 'hold.png', 'snapshots.png'):   # snapshots: scenario from the bag
-        assert (tmp_path / name).read_bytes()[:4] == b'\x89PNG'
+    # the scenario from the bag: experiment 2's figure, and no other
+    assert (tmp_path / 'fig9_hold.png').read_bytes()[:4] == b'\x89PNG'
+    assert sorted(p.name for p in tmp_path.glob('*.png')) == ['fig9_hold.png']
     m = json.loads((tmp_path / 'metrics.json').read_text())
     assert m['task_rms_at_ticks_m'] == pytest.approx(TASK_OFFSET, rel=1e-6)
     assert m['closure_max_at_ticks_m'] == pytest.approx(0.0005, rel=1e-6)
@@ -84,7 +95,8 @@ def test_vm_plot_on_a_bag_writes_figures_and_recomputed_metrics(bag, tmp_path):
     # and every joint state of arm 1 after the settle (from the first reference, t = 0), by header stamps
     assert m['grasp_samples'] == 400 and m['grasp_scoring']['time_base'] == 'header stamps'
     assert np.isfinite(m['grasp_position_rms_m']) and m['grasp_scoring']['base2_in_base1'] == 'fixed (scenario)'
-    assert plots.summary(m)[0].startswith('grasp error at every joint state (400 of arm 1, 1.0-5.0 s, '
+    assert plots.summary(m)[0] == 'figures (hold run): fig9_hold.png'
+    assert plots.summary(m)[1].startswith('grasp error at every joint state (400 of arm 1, 1.0-5.0 s, '
                                           'by header stamps): ')
     assert m['topic_counts'][topic_name('velocity_commands', 'arm2')] == 500
     assert m['stream_gaps']['arm1/joint_states'] == {'count': 0, 'longest_s': pytest.approx(0.01),
@@ -166,7 +178,7 @@ def test_a_bag_with_a_faulty_publisher_still_plots_and_says_what_it_left_out(tmp
     done = subprocess.run([str(Path(sys.executable).parent / 'vm-plot'), str(tmp_path / 'run'), '--out',
                            str(tmp_path / 'plots')], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and 'Traceback' not in done.stderr, done.stderr[-3000:]
-    assert (tmp_path / 'plots' / 'snapshots.png').exists()
+    assert (tmp_path / 'plots' / 'fig9_hold.png').exists()
     metrics = json.loads((tmp_path / 'plots' / 'metrics.json').read_text())
     assert metrics['skipped_messages'] == skipped
     for topic, reasons in skipped.items():

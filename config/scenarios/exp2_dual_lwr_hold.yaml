@@ -1,8 +1,9 @@
 # The paper's experiment 2 (section 5.2): two KUKA LWR 4 arms hold a row of 7 objects between their
 # tools. Virtual mechanism: 3 prismatic joints x, y, z in the T0 frame; z is the distance between
 # the tools: the grasp closes it, the release opens it (a linear move along z). While holding, the
-# objects must stay together. (The velocity perturbations on joints 1-4 of arm 2 and the
-# compression-only coupling of the objects belong to the KRC mock.)
+# objects must stay together, under velocity perturbations on joints 1-4 of arm 2 (added by the
+# controller during the hold, `perturbations` below). The compression-only coupling of the objects
+# belongs to the KRC mock.
 # Units: m, rad, s. World frame: floor, z up.
 name: exp2_dual_lwr_hold
 description: two LWR 4 grasp, hold and release a row of 7 objects
@@ -35,6 +36,11 @@ trajectory:
     - {name: hold, duration_s: 6.0}
     - {name: release, duration_s: 2.0, delta: [0.0, 0.0, 0.025]}
     - {name: rest, duration_s: 1.0}
+# paper 5.2, Fig. 9: "velocity perturbations applied on first four joints" of arm 2 while holding;
+# from 1 s into the hold for 4 s, in trajectory time (vm_control/perturbation.py)
+perturbations:
+  - {arm: arm2, joints: [0, 1, 2, 3], amplitude_rad_s: 0.03, frequency_hz: 1.0, phase: hold, start_s: 1.0,
+     duration_s: 4.0}
 controller:
   rate_hz: 500
   priority: extended
@@ -60,7 +66,6 @@ launch:
         # 100-cycle window) keeps the link OK, so the controller bridges it instead of stopping both arms
         quality: {ok_miss_rate: 0.15, bad_miss_rate: 0.5}
         realtime_priority: 60             # SCHED_FIFO for the KRC cycle (ignored, with a warning, without root)
-        faults_file: $(config)/params/exp2_faults.yaml
         coupling: {mode: compression, stiffness_n_m: 2000.0, damping_n_s_m: 50.0, rest_length_m: 0.28}   # 7 objects x 0.04 m
     - name: fri_bridge
       namespace: arm1

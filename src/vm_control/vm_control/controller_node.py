@@ -113,6 +113,16 @@ class ControllerNode(Node):
                                             ('closure_actual', _pose_stamped()),
                                             ('controller_errors', Float64MultiArray))}
         self.state_msgs = _StateMessages(s.task_names, s.base1_frame)
+        # velocity perturbations of the scenario (paper 5.2): added in their task phase, published as applied
+        self.perturbations = s.scenario.perturbations
+        self.applied = {key: np.zeros(arm.model.nq) for key, arm in self.arms}
+        if self.perturbations:
+            names = [f'{key}/{j}' for key, arm in self.arms for j in arm.model.joint_names]
+            self.perturbation_pub = self.create_publisher(JointState, topic_name('perturbation'),
+                                                          qos_profile(topic_spec('perturbation').qos_kind))
+            self.perturbation_msg = SerializedTemplate(
+                arrays_to_joint_state(names, dq=np.zeros(len(names))),
+                ('velocity',), stamp=True)
         # one serialized command per arm, refilled every tick (the layout stays: see vm_msgs_py.serialized)
         self.cmd_msgs = {key: SerializedTemplate(float64_array_to_msg(np.zeros(arm.model.nq)), ['data'])
                          for key, arm in self.arms}
@@ -254,7 +264,10 @@ class ControllerNode(Node):
             self.get_logger().error('controller produced a non-finite command: holding both arms')
             self._hold('non-finite command', True)
             return
-        for key, dq in (('arm1', st.dq1), ('arm2', st.dq2)):
+        dq_cmd = {'arm1': st.dq1, 'arm2': st.dq2}
+        if self.perturbations:
+            self._perturb(dq_cmd)
+        for key, dq in dq_cmd.items():
             msg = self.cmd_msgs[key]
             msg.fill('data', dq)
             self._command(key, msg.bytes())
@@ -262,6 +275,17 @@ class ControllerNode(Node):
         self.ticks += 1
         if self.ticks % self.setup.state_divider == 0:
             self._publish_state(st, T_ref)
+
+    def _perturb(self, dq_cmd: dict[str, np.ndarray]) -> None:
+        """Add the perturbations active at this trajectory time to the commands; keep what was applied."""
+        for applied in self.applied.values():
+            applied[:] = 0.0
+        for p in self.perturbations:
+            v = p.value(self.tau_s)
+            if v is not None:
+                self.applied[p.arm] += v
+        for key in dq_cmd:
+            dq_cmd[key] = dq_cmd[key] + self.applied[key]
 
     def _command(self, key: str, data: bytes) -> None:
         self.cmd_pubs[key].publish(data)
@@ -304,6 +328,11 @@ class ControllerNode(Node):
         p['closure_actual'].publish(m.pose(m.closure_actual, st.T_b1_b2, stamp_ns))
         m.errors.fill('data', errors)
         p['controller_errors'].publish(m.errors.bytes())
+        if self.perturbations:
+            msg = self.perturbation_msg
+            msg.fill('velocity', np.concatenate([self.applied['arm1'], self.applied['arm2']]))
+            msg.stamp(stamp_ns)
+            self.perturbation_pub.publish(msg.bytes())
 
 
     def destroy_node(self) -> None:

@@ -1,12 +1,18 @@
 """``vm-plot RUN --out DIR``: figures like the paper's, computed from a recorded run alone.
 
 RUN is a bag (rosbag2 directory or .mcap, as ``vm-record`` writes) or a ``vm-sim`` output
-directory. Figures (reference solid, response dashed, error below, as in the paper):
+directory. The figures of the paper that mean something for the run (``scenario_kind``), each
+named after it, time in task time (0: the controller starts) with phases, pushes, perturbations and
+safety stops marked (vm_control.plot_marks), responses at every joint state where the scenario is
+known (vm_control.task_response):
 
-* ``base_motion.png``  -- Fig. 2: pose of base 2 in base 1 (the closure rows' reference) vs response;
-* ``task.png``         -- Fig. 3/6/7: virtual-mechanism task reference vs response, with error;
-* ``hold.png``         -- Fig. 9: z of the task, the velocity perturbations, the external force;
-* ``snapshots.png``    -- Fig. 4: both robots at 6 instants (needs the scenario: --scenario);
+* simulation (arm 2 on the mobile base): ``fig2_base_motion.png`` (pose of base 2 in base 1,
+  reference vs response), ``fig3_task.png`` (the task, reference solid, response dashed, error
+  below), ``fig4_snapshots.png`` (both robots at 6 instants, needs the scenario);
+* experiment 1 (wool, the push): ``fig6_task.png`` (the task with the push marked and a detail of
+  it), ``fig7_error.png`` (the task error, arm 1's stiffness and external joint torques);
+* experiment 2 (hold): ``fig9_hold.png`` (z of the task and the flange distance, the velocity
+  perturbations applied to arm 2, the external force);
 plus ``metrics.json`` computed from the run: first the grasp error at every recorded joint state
 (``grasp_metrics``: forward kinematics of the joint states against the mechanism reference), then
 the controller's own errors, sampled at the ticks where it published its state (``*_at_ticks``:
@@ -29,93 +35,188 @@ import numpy as np  # noqa: E402
 from vm_control.errors import VmError  # noqa: E402
 from vm_control.grasp_metrics import grasp_metrics  # noqa: E402
 from vm_control.hold_metrics import hold_metrics, tool_distance  # noqa: E402
+from vm_control.plot_marks import Marks, marks_of  # noqa: E402
 from vm_control.run_data import RunData, Series  # noqa: E402
+from vm_control.task_response import task_response  # noqa: E402
 
 SETTLE_S = 1.0
 _COLORS = ('tab:blue', 'tab:orange', 'tab:green', 'tab:red', 'tab:purple', 'tab:brown')
 
 
-def _ref_vs_response(ax_top, ax_err, ref: Series, act: Series | None, unit: str, label: str) -> None:
+def scenario_kind(run: RunData, scenario) -> str:
+    """Which of the paper's runs this is: 'simulation' (arm 2 on the mobile base: Fig. 2-4), 'wool'
+    (experiment 1, fixed bases: Fig. 6-7) or 'hold' (experiment 2, a phased grasp: Fig. 9)."""
+    if scenario is not None:
+        if scenario.mobile_base is not None:
+            return 'simulation'
+        return 'hold' if hasattr(scenario.trajectory, 'phases') else 'wool'
+    closure = run.closure_reference
+    if run.base_odom is not None or (closure is not None and len(closure) > 1
+                                     and np.ptp(closure.values[:, :3], axis=0).max() > 0.01):   # base 2 moves
+        return 'simulation'
+    return 'hold' if run.perturbations else 'wool'
+
+
+def _shifted(series: Series | None, t0: float) -> Series | None:
+    return None if series is None else Series(series.t - t0, series.values, series.names)
+
+
+def _ref_vs_response(ax_top, ax_err, ref: Series, act: Series | None, unit: str, label: str, marks: Marks,
+                     scale: float = 1.0) -> None:
+    """Reference solid, response dashed (task time), the error below [m unit]; the marks on both."""
     for i, name in enumerate(ref.names):
         color = _COLORS[i % len(_COLORS)]
-        ax_top.plot(ref.t, ref.values[:, i], '-', color=color, lw=1.2, label=f'{name} reference')
+        ax_top.plot(ref.t, ref.values[:, i] * scale, '-', color=color, lw=1.2, label=f'{name} reference')
         if act is not None:
-            ax_top.plot(act.t, act.values[:, i], '--', color=color, lw=1.2, label=f'{name} response')
+            ax_top.plot(act.t, act.values[:, i] * scale, '--', color=color, lw=1.0, label=f'{name} response')
             err = act.values[:, i] - np.interp(act.t, ref.t, ref.values[:, i])
-            ax_err.plot(act.t, err * 1e3, '-', color=color, lw=1.0, label=f'{name}')
+            ax_err.plot(act.t, err * 1e3, '-', color=color, lw=0.8, label=f'{name}')
+    marks.draw(ax_top)
+    marks.draw(ax_err, label=False)
     ax_top.set_ylabel(f'{label} [{unit}]')
-    ax_top.legend(loc='upper right', fontsize=7, ncol=2)
+    ax_top.legend(loc='upper right', fontsize=7, ncol=3)
     ax_top.grid(True, alpha=0.3)
     ax_err.set_ylabel(f'error [m{unit}]')
-    ax_err.set_xlabel('time [s]')
+    ax_err.set_xlabel('task time [s]')
     ax_err.grid(True, alpha=0.3)
     if act is not None:
         ax_err.legend(loc='upper right', fontsize=7, ncol=3)
 
 
-def figure_task(run: RunData, path: pathlib.Path) -> pathlib.Path | None:
+def _response(run: RunData, response: Series | None) -> tuple[Series | None, str]:
+    if response is not None:
+        return response, 'at every joint state'
+    return run.mechanism_actual, "at the controller's state ticks"
+
+
+def figure_task(run: RunData, path: pathlib.Path, marks: Marks, response: Series | None, title: str,
+                detail: tuple[float, float] | None = None) -> pathlib.Path | None:
+    """Fig. 3 / Fig. 6: the virtual-mechanism task, reference (solid) vs response (dashed), error below;
+    ``detail``: a task-time window drawn enlarged (Fig. 6's detail of the push)."""
     if run.mechanism_reference is None:
         return None
-    fig, (ax, ax_err) = plt.subplots(2, 1, sharex=True, figsize=(9, 6), gridspec_kw={'height_ratios': [2, 1]})
-    _ref_vs_response(ax, ax_err, run.mechanism_reference, run.mechanism_actual, 'm', 'task coordinate')
-    ax.set_title(f'{run.name}: virtual-mechanism task, reference (solid) vs response (dashed)')
+    act, where = _response(run, response)
+    ref = _shifted(run.mechanism_reference, marks.t0)
+    fig, (ax, ax_err) = plt.subplots(2, 1, sharex=True, figsize=(10, 6.5), gridspec_kw={'height_ratios': [2, 1]})
+    _ref_vs_response(ax, ax_err, ref, _shifted(act, marks.t0), 'm', 'task coordinate', marks)
+    ax.set_title(f'{title}\n{run.name}: reference (solid) vs response (dashed, {where})')
+    if detail is not None and act is not None:
+        inset = ax.inset_axes([0.02, 0.05, 0.3, 0.42])
+        a, b = detail
+        for i in range(len(ref.names)):
+            color = _COLORS[i % len(_COLORS)]
+            keep = (ref.t >= a) & (ref.t <= b)
+            inset.plot(ref.t[keep], ref.values[keep, i], '-', color=color, lw=1.0)
+            shifted = _shifted(act, marks.t0)
+            keep = (shifted.t >= a) & (shifted.t <= b)
+            inset.plot(shifted.t[keep], shifted.values[keep, i], '--', color=color, lw=1.0)
+        marks.draw(inset, phases=False, label=False)
+        inset.set_xlim(a, b)
+        inset.set_title('detail: the push', fontsize=7)
+        inset.tick_params(labelsize=6)
+        inset.grid(True, alpha=0.3)
     return _save(fig, path)
 
 
-def figure_base_motion(run: RunData, path: pathlib.Path) -> pathlib.Path | None:
-    if run.closure_reference is None:
-        return None
-    fig, (ax, ax_err) = plt.subplots(2, 1, sharex=True, figsize=(9, 6), gridspec_kw={'height_ratios': [2, 1]})
-    ref = Series(run.closure_reference.t, run.closure_reference.values[:, :3], ['x', 'y', 'z'])
-    act = None if run.closure_actual is None else Series(run.closure_actual.t, run.closure_actual.values[:, :3],
-                                                         ['x', 'y', 'z'])
-    _ref_vs_response(ax, ax_err, ref, act, 'm', 'base 2 in base 1')
-    if act is None and run.errors is not None:
-        ax_err.plot(run.errors.t, run.errors.values[:, 1] * 1e3, 'k-', lw=1.0, label='|closure error|')
-        ax_err.legend(loc='upper right', fontsize=7)
-    ax.set_title(f'{run.name}: pose of base 2 in base 1 (closure reference solid, response dashed)')
-    return _save(fig, path)
-
-
-def figure_hold(run: RunData, path: pathlib.Path, distance: Series | None = None) -> pathlib.Path | None:
-    """Fig. 9: the grasp/hold/release along z, the perturbations of arm 2, the external force."""
+def figure_push(run: RunData, path: pathlib.Path, marks: Marks, response: Series | None) -> pathlib.Path | None:
+    """Fig. 7 and what drives it: the task error, arm 1's commanded stiffness (the compliance switch)
+    and its estimated external joint torques, over task time with the push marked."""
     if run.mechanism_reference is None:
         return None
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 8))
-    ref, act = run.mechanism_reference, run.mechanism_actual
-    iz = ref.names.index('z') if 'z' in ref.names else ref.values.shape[1] - 1
-    axes[0].plot(ref.t, ref.values[:, iz] * 1e3, 'k-', lw=1.2, label='reference')
+    act, where = _response(run, response)
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(10, 8))
     if act is not None:
-        axes[0].plot(act.t, act.values[:, iz] * 1e3, 'r--', lw=1.2, label='response')
-    if distance is not None:
-        axes[0].plot(distance.t, distance.values[:, 0] * 1e3, 'b:', lw=1.2, label='tool distance (joint states, FK)')
-    axes[0].set_ylabel('z (tool distance) [mm]')
-    axes[0].set_title(f'{run.name}: grasp, hold and release')
-    axes[0].legend(fontsize=7)
-    perturbed = run.perturbations.get('arm2')
-    if perturbed is not None:
-        for i in range(min(4, perturbed.values.shape[1])):
-            # measured minus commanded joint velocity, smoothed over 20 ms (finite-difference noise)
-            smooth = np.convolve(perturbed.values[:, i], np.ones(10) / 10, mode='same')
-            axes[1].plot(perturbed.t, smooth, lw=1.0, label=f'joint {i + 1}')
-        axes[1].legend(fontsize=7, ncol=4)
+        err = act.values - run.mechanism_reference.at(act.t)
+        axes[0].plot(act.t - marks.t0, np.linalg.norm(err, axis=1) * 1e3, 'k-', lw=0.9, label='|task error|')
+        for i, name in enumerate(act.names):
+            axes[0].plot(act.t - marks.t0, err[:, i] * 1e3, lw=0.7, color=_COLORS[i % len(_COLORS)], label=name)
+        axes[0].legend(loc='upper right', fontsize=7, ncol=4)
+    axes[0].set_ylabel('task error [mm]')
+    axes[0].set_title(f'Fig. 7: trajectory error between reference and response ({where}), and the compliance\n'
+                      f'{run.name}')
+    k = run.stiffness.get('arm1')
+    if k is not None:
+        for j in range(k.values.shape[1]):
+            axes[1].step(k.t - marks.t0, k.values[:, j], where='post', lw=1.0, label=f'joint {j + 1}')
+        axes[1].legend(loc='lower right', fontsize=7, ncol=4)
     else:
-        axes[1].text(0.5, 0.5, 'no perturbation recorded', ha='center', va='center', transform=axes[1].transAxes)
-    axes[1].set_ylabel('arm 2: measured - commanded\njoint velocity [rad/s]')
-    for arm, wrench in sorted(run.wrenches.items()):
-        axes[2].plot(wrench.t, np.linalg.norm(wrench.values[:, :3], axis=1), lw=1.0, label=f'|F| {arm}')
-    if run.wrenches:
-        axes[2].legend(fontsize=7)
+        axes[1].text(0.5, 0.5, 'no fri_status recorded', ha='center', va='center', transform=axes[1].transAxes)
+    axes[1].set_ylabel('arm 1 joint\nstiffness [Nm/rad]')
+    tau = run.external_torques.get('arm1')
+    if tau is not None:
+        for j in range(tau.values.shape[1]):
+            axes[2].plot(tau.t - marks.t0, tau.values[:, j], lw=0.8, label=f'joint {j + 1}')
+        axes[2].legend(loc='upper right', fontsize=7, ncol=4)
     else:
-        axes[2].text(0.5, 0.5, 'no external wrench recorded', ha='center', va='center', transform=axes[2].transAxes)
-    axes[2].set_ylabel('external force [N]')
-    axes[2].set_xlabel('time [s]')
-    for ax in axes:
+        axes[2].text(0.5, 0.5, 'no external torques recorded', ha='center', va='center', transform=axes[2].transAxes)
+    axes[2].set_ylabel('arm 1 estimated external\njoint torque [Nm]')
+    axes[2].set_xlabel('task time [s]')
+    for i, ax in enumerate(axes):
+        marks.draw(ax, label=i == 0)
         ax.grid(True, alpha=0.3)
     return _save(fig, path)
 
 
-def figure_snapshots(run: RunData, scenario, path: pathlib.Path, instants: int = 6) -> pathlib.Path | None:
+def figure_base_motion(run: RunData, path: pathlib.Path, marks: Marks) -> pathlib.Path | None:
+    """Fig. 2: the mobile base's motion, as the pose of base 2 in base 1, reference vs response."""
+    if run.closure_reference is None:
+        return None
+    fig, (ax, ax_err) = plt.subplots(2, 1, sharex=True, figsize=(10, 6.5), gridspec_kw={'height_ratios': [2, 1]})
+    ref = Series(run.closure_reference.t - marks.t0, run.closure_reference.values[:, :3], ['x', 'y', 'z'])
+    act = None if run.closure_actual is None else Series(run.closure_actual.t - marks.t0,
+                                                         run.closure_actual.values[:, :3], ['x', 'y', 'z'])
+    _ref_vs_response(ax, ax_err, ref, act, 'm', 'base 2 in base 1', marks)
+    if act is None and run.errors is not None:
+        ax_err.plot(run.errors.t - marks.t0, run.errors.values[:, 1] * 1e3, 'k-', lw=1.0, label='|closure error|')
+        ax_err.legend(loc='upper right', fontsize=7)
+    ax.set_title(f'Fig. 2: the mobile base\'s motion: pose of base 2 in base 1, reference (solid) vs response '
+                 f'(dashed)\n{run.name}')
+    return _save(fig, path)
+
+
+def figure_hold(run: RunData, path: pathlib.Path, marks: Marks, distance: Series | None = None,
+                response: Series | None = None) -> pathlib.Path | None:
+    """Fig. 9: the grasp/hold/release along z, the perturbations applied to arm 2, the external force.
+    Drawn from the flange distance alone when the controller's state is missing from the bag."""
+    ref = run.mechanism_reference
+    if ref is None and distance is None:
+        return None
+    t0 = marks.t0
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(10, 8))
+    act, where = _response(run, response)
+    if ref is not None:
+        iz = ref.names.index('z') if 'z' in ref.names else ref.values.shape[1] - 1
+        axes[0].plot(ref.t - t0, ref.values[:, iz] * 1e3, 'k-', lw=1.2, label='reference')
+        if act is not None:
+            axes[0].plot(act.t - t0, act.values[:, iz] * 1e3, 'r--', lw=1.0, label=f'response ({where})')
+    if distance is not None:
+        axes[0].plot(distance.t - t0, distance.values[:, 0] * 1e3, 'b:', lw=1.0, label='flange distance (FK)')
+    axes[0].set_ylabel('z, tool distance [mm]')
+    axes[0].set_title(f'Fig. 9: grasping, holding and releasing the objects\n{run.name}')
+    perturbed = run.perturbations.get('arm2')
+    if perturbed is not None:
+        for i in np.flatnonzero(np.abs(perturbed.values).max(axis=0) > 0.0):   # the joints perturbed
+            axes[1].plot(perturbed.t - t0, perturbed.values[:, i], lw=1.0, label=f'joint {i + 1}')
+        axes[1].legend(loc='upper right', fontsize=7, ncol=4)
+    else:
+        axes[1].text(0.5, 0.5, 'no perturbation recorded', ha='center', va='center', transform=axes[1].transAxes)
+    axes[1].set_ylabel('velocity perturbation\napplied to arm 2 [rad/s]')
+    for arm, wrench in sorted(run.wrenches.items()):
+        axes[2].plot(wrench.t - t0, np.linalg.norm(wrench.values[:, :3], axis=1), lw=1.0, label=f'|F| at {arm}\'s tool')
+    if run.wrenches:
+        axes[2].legend(loc='upper right', fontsize=7)
+    else:
+        axes[2].text(0.5, 0.5, 'no external wrench recorded', ha='center', va='center', transform=axes[2].transAxes)
+    axes[2].set_ylabel('external force [N]')
+    axes[2].set_xlabel('task time [s]')
+    for i, ax in enumerate(axes):
+        marks.draw(ax, label=i == 0)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc='lower left', fontsize=7)
+    return _save(fig, path)
+
+
+def figure_snapshots(run: RunData, scenario, path: pathlib.Path, instants: int = 6, t0: float = 0.0) -> pathlib.Path | None:
     """Fig. 4: both arms as stick figures (joint origins) in the world at evenly spaced instants."""
     if scenario is None or 'arm1' not in run.joints or 'arm2' not in run.joints:
         return None
@@ -143,7 +244,7 @@ def figure_snapshots(run: RunData, scenario, path: pathlib.Path, instants: int =
             ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], 'o-', color=color, lw=2, ms=3)
         held = np.array(tools)           # the held object / the virtual mechanism between the tools
         ax.plot(held[:, 0], held[:, 1], held[:, 2], '-', color='tab:gray', lw=3, alpha=0.7)
-        ax.set_title(f't = {t:.1f} s', fontsize=9)
+        ax.set_title(f't = {t - t0:.1f} s (task time)', fontsize=9)
         ax.set_xlabel('x [m]', fontsize=7)
         ax.set_ylabel('y [m]', fontsize=7)
         ax.set_zlabel('z [m]', fontsize=7)
@@ -152,7 +253,7 @@ def figure_snapshots(run: RunData, scenario, path: pathlib.Path, instants: int =
         ax.set_ylim(-0.95, 0.95)
         ax.set_zlim(0.0, 1.9)
         ax.tick_params(labelsize=6)
-    fig.suptitle(f'{run.name}: snapshots (arm 1 blue, arm 2 orange)')
+    fig.suptitle(f'Fig. 4: {run.name}, 6 consecutive instants (arm 1 blue, arm 2 orange, the held object gray)')
     return _save(fig, path)
 
 
@@ -170,7 +271,7 @@ def _arm_base_pose(run: RunData, scenario, arm, t: float) -> np.ndarray:
     return arm.T_world_base
 
 
-def metrics(run: RunData, distance: Series | None = None, scenario=None) -> dict:
+def metrics(run: RunData, distance: Series | None = None, scenario=None, hold: bool = True) -> dict:
     """The grasp error at every joint state after a 1 s settle (``grasp_metrics``, needs the scenario),
     the controller's task and closure errors at its state ticks, the tool distance (``tool_distance``)
     over a hold, the FRI link, rates of the recorded topics."""
@@ -196,9 +297,9 @@ def metrics(run: RunData, distance: Series | None = None, scenario=None) -> dict
     if run.errors is not None and run.errors.values.shape[1] >= 8:
         out['safety_stops'] = int(run.errors.values[:, 6].max())
         out['rejected_inputs'] = int(run.errors.values[:, 7].max())
-    hold = hold_metrics(run, distance)
-    if hold is not None:
-        out['hold'] = hold
+    held = hold_metrics(run, distance) if hold else None
+    if held is not None:
+        out['hold'] = held
     for arm, status in sorted(run.fri_status.items()):
         try:
             measurements, answers = int(status['measurements']), int(status['answers'])
@@ -239,6 +340,8 @@ def _number(text: str | None) -> float | None:
 def summary(m: dict) -> list[str]:
     """A few lines a user reads at the end of a run: errors (every joint state first), FRI link, safety stops."""
     lines = []
+    if m.get('figures'):
+        lines.append(f"figures ({m.get('kind', '?')} run): " + ', '.join(m['figures']))
     if 'grasp_position_rms_m' in m:
         s = m['grasp_scoring']
         lines.append(f"grasp error at every joint state ({m['grasp_samples']} of arm 1, {s['from_s']:.1f}-"
@@ -296,13 +399,32 @@ def _save(fig, path: pathlib.Path) -> pathlib.Path:
 
 
 def write_all(run: RunData, scenario, out: pathlib.Path) -> list[pathlib.Path]:
-    """Every figure the run has data for, and metrics.json, into ``out``; the paths written."""
+    """The paper's figures for this kind of run (``scenario_kind``), each named after its figure, and
+    metrics.json (which lists them), into ``out``; the paths written."""
     out.mkdir(parents=True, exist_ok=True)
-    distance = tool_distance(run, scenario)          # forward kinematics over the run: once, for both
-    written = [p for p in (figure_base_motion(run, out / 'base_motion.png'), figure_task(run, out / 'task.png'),
-                           figure_hold(run, out / 'hold.png', distance),
-                           figure_snapshots(run, scenario, out / 'snapshots.png')) if p is not None]
-    (out / 'metrics.json').write_text(json.dumps(metrics(run, distance, scenario), indent=2) + '\n')
+    kind = scenario_kind(run, scenario)
+    marks = marks_of(run, scenario, pushes=kind == 'wool')
+    response = task_response(run, scenario)          # the task at every joint state (needs the scenario)
+    if kind == 'simulation':
+        figures = [figure_base_motion(run, out / 'fig2_base_motion.png', marks),
+                   figure_task(run, out / 'fig3_task.png', marks, response,
+                               'Fig. 3: the virtual-mechanism task (winding the wool)'),
+                   figure_snapshots(run, scenario, out / 'fig4_snapshots.png', t0=marks.t0)]
+        distance = None
+    elif kind == 'wool':
+        detail = (marks.pushes[0][0] - 1.0, marks.pushes[0][1] + 3.0) if marks.pushes else None
+        figures = [figure_task(run, out / 'fig6_task.png', marks, response,
+                               'Fig. 6: the virtual-mechanism task (winding the wool), the push on arm 1', detail),
+                   figure_push(run, out / 'fig7_error.png', marks, response)]
+        distance = None
+    else:
+        distance = tool_distance(run, scenario)
+        figures = [figure_hold(run, out / 'fig9_hold.png', marks, distance, response)]
+    written = [p for p in figures if p is not None]
+    m = metrics(run, distance, scenario, hold=kind == 'hold')
+    m['kind'] = kind
+    m['figures'] = [p.name for p in written]
+    (out / 'metrics.json').write_text(json.dumps(m, indent=2) + '\n')
     return written + [out / 'metrics.json']
 
 

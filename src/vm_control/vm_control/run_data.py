@@ -66,8 +66,9 @@ class RunData:
     external_torques: dict[str, Series] = field(default_factory=dict)
     base_odom: Series | None = None                                  # x y theta
     errors: Series | None = None                                     # /vm_controller/errors
-    perturbations: dict[str, Series] = field(default_factory=dict)   # arm -> injected joint velocity
+    perturbations: dict[str, Series] = field(default_factory=dict)   # arm -> velocity the controller added [rad/s]
     fri_status: dict[str, dict[str, str]] = field(default_factory=dict)   # arm -> last FRI status values
+    stiffness: dict[str, Series] = field(default_factory=dict)       # arm -> commanded joint stiffness [Nm/rad] (fri_status)
     topic_counts: dict[str, int] = field(default_factory=dict)
     topic_rates_hz: dict[str, float] = field(default_factory=dict)
     # topic -> reason -> messages left out (their CDR does not decode, or their shape differs from the

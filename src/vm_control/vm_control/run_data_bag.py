@@ -100,7 +100,6 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
         commands = topic_name('velocity_commands', arm)
         if samples.get(commands):
             run.commands[arm] = Series(times(commands), np.array([list(m.data) for _, m in samples[commands]]))
-            _add_perturbation(run, arm, samples[topic], times(topic))
         wrench = topic_name('external_wrench', arm)
         if samples.get(wrench):
             w = [[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
@@ -109,9 +108,12 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
         status = topic_name('fri_status', arm)
         if samples.get(status) and samples[status][-1][1].status:
             run.fri_status[arm] = {kv.key: kv.value for kv in samples[status][-1][1].status[0].values}
+            _add_stiffness(run, arm, samples[status], times(status))
         torques = topic_name('external_joint_torques', arm)
         if samples.get(torques):
             run.external_torques[arm] = Series(times(torques), np.array([list(m.effort) for _, m in samples[torques]]))
+    if samples.get(topic_name('perturbation')):
+        _add_perturbations(run, samples[topic_name('perturbation')], times(topic_name('perturbation')))
     _count_what_was_published(run, samples)
     return run
 
@@ -176,13 +178,26 @@ def _keep_consistent(run: RunData, topic: str, samples: dict) -> None:
         run.skipped.setdefault(topic, {})['shape differs from the stream\'s'] = odd
 
 
-def _add_perturbation(run: RunData, arm: str, states: list, t: np.ndarray) -> None:
-    """The joint velocity the arm had beyond what it was commanded: a push or an injected perturbation."""
-    with_velocity = [i for i, (_, m) in enumerate(states) if len(m.velocity) == len(m.name)]
-    if len(with_velocity) < 2:
-        return
-    dq = np.array([list(states[i][1].velocity) for i in with_velocity])
-    t_dq = t[with_velocity]
-    commanded = run.commands[arm].at(t_dq)
-    if commanded.shape[1] == dq.shape[1]:
-        run.perturbations[arm] = Series(t_dq, dq - commanded, list(states[0][1].name))
+def _add_stiffness(run: RunData, arm: str, items: list, t: np.ndarray) -> None:
+    """The joint stiffness the bridge commanded, from each fri_status (10 Hz and at every change)."""
+    rows, kept = [], []
+    for i, (_, msg) in enumerate(items):
+        values = {kv.key: kv.value for kv in msg.status[0].values} if msg.status else {}
+        try:
+            k = [float(v) for v in values.get('stiffness', '').split()]
+        except ValueError:
+            continue
+        if k and (not rows or len(k) == len(rows[0])):
+            rows.append(k)
+            kept.append(i)
+    if len(rows) >= 2:
+        run.stiffness[arm] = Series(t[kept], np.array(rows))
+
+
+def _add_perturbations(run: RunData, items: list, t: np.ndarray) -> None:
+    """What the controller applied (/vm_controller/perturbation, names <arm>/<joint>), per arm."""
+    names = list(items[0][1].name)
+    v = np.array([list(m.velocity) for _, m in items])
+    for arm in dict.fromkeys(n.split('/')[0] for n in names):
+        cols = [i for i, n in enumerate(names) if n.split('/')[0] == arm]
+        run.perturbations[arm] = Series(t, v[:, cols], [names[i].split('/', 1)[1] for i in cols])

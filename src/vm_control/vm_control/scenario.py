@@ -27,6 +27,7 @@ from vm_control.frames import inverse, orientation_error
 from vm_control.ik import PRIORITIES, DampingSettings, ExtendedJacobianIk
 from vm_control.limits import JointLimits
 from vm_control.mechanism import JOINT_TYPES, MechanismJoint, VirtualMechanism
+from vm_control.perturbation import VelocityPerturbation
 from vm_control.trajectories import Phase, PhasedMotion, WoolWinding
 from vm_control.virtual_robot import VirtualRobot
 
@@ -103,6 +104,7 @@ class Scenario:
     trajectory: WoolWinding | PhasedMotion
     controller: ControllerSettings
     launch: dict | None = None     # the node suite (read and checked by vm_control.launch_spec)
+    perturbations: tuple[VelocityPerturbation, ...] = ()   # added to the commands in a task phase
 
     @property
     def task_names(self) -> list[str]:
@@ -204,11 +206,46 @@ def load_scenario(path: str | pathlib.Path) -> Scenario:
         raise ConfigError(f'{path}: trajectory: drives {trajectory.dim} task coordinates, the mechanism task '
                           f'{mechanism.task!r} has {mechanism.task_dim}')
     controller = _read_controller(top.section('controller'), vr)
+    perturbations = tuple(_read_perturbation(p, trajectory, {'arm1': arm1.model.nq, 'arm2': arm2.model.nq})
+                          for p in (top.sections('perturbations') if top.has('perturbations') else []))
     launch = top.get('launch', dict, None)
     top.done()
     return Scenario(name=name, path=path, description=description, arm1=arm1, arm2=arm2, mobile_base=mobile,
                     virtual_robot=vr, q0_init=q0_init, trajectory=trajectory, controller=controller,
-                    launch=launch)
+                    launch=launch, perturbations=perturbations)
+
+
+def _read_perturbation(s: Section, trajectory, joints_of: dict[str, int]) -> VelocityPerturbation:
+    """One entry of ``perturbations`` (schema: vm_control.perturbation), its window in trajectory time."""
+    arm = s.get('arm', str)
+    if arm not in joints_of:
+        raise s.error('arm', f'expected one of {sorted(joints_of)}, got {arm!r}')
+    n = joints_of[arm]
+    joints = s.get('joints', list)
+    if not joints or not all(isinstance(j, int) and not isinstance(j, bool) and 0 <= j < n for j in joints) \
+            or len(set(joints)) != len(joints):
+        raise s.error('joints', f'expected distinct joint indices 0..{n - 1}, got {joints!r}')
+    amplitude = s.get('amplitude_rad_s', (float, list))
+    amplitude = np.full(len(joints), amplitude) if isinstance(amplitude, float) else s.vector('amplitude_rad_s',
+                                                                                              len(joints))
+    frequency = s.get('frequency_hz', float, 0.0)
+    if frequency < 0.0:
+        raise s.error('frequency_hz', f'expected >= 0 [Hz], got {frequency}')
+    phase = s.get('phase', str)
+    if not isinstance(trajectory, PhasedMotion):
+        raise s.error('phase', 'perturbations are tied to a phase of a phased trajectory; this one has none')
+    try:
+        start, end = trajectory.phase_window(phase)
+    except KeyError:
+        raise s.error('phase', f'no such phase, expected one of {[ph.name for ph in trajectory.phases]}') from None
+    offset = s.get('start_s', float, 0.0)
+    duration = s.get('duration_s', float, end - start - offset)
+    if not (0.0 <= offset and duration > 0.0 and start + offset + duration <= end + 1e-9):
+        raise s.error('duration_s', f'the window start_s {offset:g} + duration_s {duration:g} must lie inside '
+                      f'the {phase!r} phase ({end - start:g} s)')
+    s.done()
+    return VelocityPerturbation(arm, tuple(joints), amplitude, frequency, phase, start + offset,
+                                start + offset + duration, n)
 
 
 def _read_pose(section: Section, key: str, default: np.ndarray) -> np.ndarray:

@@ -99,9 +99,14 @@ def run(scenario: Scenario, duration_s: float, progress: TextIO | None = sys.std
         closure_m, closure_rad = pose_error(T_ref, st.T_b1_b2)
         rows[k] = np.concatenate([[t], st.x0_ref, x0_true, st.q0, q1, q2, st.dq1, st.dq2, T_ref[:3, 3],
                                   [task_error, closure_m, closure_rad, st.sigma_min, st.damping, st.saturated]])
-        q1 = q1 + st.dq1 * dt
-        q2 = q2 + st.dq2 * dt
-        dq_r = np.concatenate([st.dq1, st.dq0, st.dq2])
+        dq = {'arm1': st.dq1, 'arm2': st.dq2}
+        for p in scenario.perturbations:      # the scenario's perturbations, as the controller node adds them
+            v = p.value(t)
+            if v is not None:
+                dq[p.arm] = dq[p.arm] + v
+        q1 = q1 + dq['arm1'] * dt
+        q2 = q2 + dq['arm2'] * dt
+        dq_r = np.concatenate([dq['arm1'], st.dq0, dq['arm2']])
         violations += int(limits.violations(np.concatenate([q1, st.q0, q2]), dq_r) > 0)
         if on_step is not None:
             on_step(t)

@@ -101,6 +101,15 @@ class PhasedMotion:
     def duration_s(self) -> float:
         return float(sum(ph.duration_s for ph in self.phases))
 
+    def phase_window(self, name: str) -> tuple[float, float]:
+        """[s] (start, end) of the phase called ``name`` in trajectory time. Raises: KeyError."""
+        start = 0.0
+        for ph in self.phases:
+            if ph.name == name:
+                return start, start + ph.duration_s
+            start += ph.duration_s
+        raise KeyError(name)
+
     def phase_at(self, t: float) -> str:
         """Name of the phase at t (the last one after the end)."""
         start = 0.0

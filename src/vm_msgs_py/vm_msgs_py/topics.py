@@ -181,6 +181,11 @@ TOPICS: tuple[TopicSpec, ...] = (
               'One row per tick, layout CONTROLLER_ERROR_FIELDS: '
               + ', '.join(f'{i} {n} [{u}]' for i, (n, u) in enumerate(CONTROLLER_ERROR_FIELDS))
               + '.'),
+    TopicSpec('perturbation', '/vm_controller/perturbation', 'sensor_msgs/msg/JointState', 'default',
+              _CTRL, (_PLOTS,),
+              'The velocity perturbations the controller added to the commands [rad/s] (velocity, '
+              'names <arm>/<joint>, both arms), at its state rate; only with a scenario\'s '
+              '`perturbations` (experiment 2: arm 2, joints 1-4, during the hold).'),
     TopicSpec('tf', '/tf', 'tf2_msgs/msg/TFMessage', 'tf', 'any (needs tf2_msgs)', (_PLOTS,),
               'Dynamic transforms. tf2_msgs has no wheel: live only with a full ROS 2 install; '
               'bags may carry records.', namespaced=False),

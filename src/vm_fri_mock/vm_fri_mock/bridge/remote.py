@@ -176,7 +176,7 @@ class Cycle:
     """One answered measurement, handed to ``on_cycle`` in the FRI thread (do not keep ``msr`` mutable refs)."""
 
     msr: MsrDatagram
-    stamp_ns: int                 # receive time by the remote's clock_ns [ns]
+    stamp_ns: int                 # arrival of the measurement [ns since epoch]: the kernel's receive stamp
     q_cmd: np.ndarray             # commanded joint position sent [rad]
     stiffness: np.ndarray         # commanded joint stiffness sent [Nm/rad]
     dq_msr: Optional[np.ndarray]  # measured joint velocity [rad/s]; None until two measurements
@@ -244,7 +244,6 @@ class FriRemote:
         on_cycle: called in the FRI thread after each answer is sent; exceptions are counted.
         take_commands: called in the FRI thread before each answer is computed, to submit the
             commands that arrived since the last one; exceptions are counted.
-        clock_ns: stamp source for :class:`Cycle` [ns] (the node passes its ROS clock).
 
     Raises:
         BridgeConfigError for an unresolvable host; OSError if the port cannot be bound.
@@ -252,7 +251,6 @@ class FriRemote:
 
     def __init__(self, config: RemoteConfig, guard: CommandGuard, compliance: Optional[CompliancePolicy] = None,
                  on_cycle: Optional[Callable[[Cycle], None]] = None,
-                 clock_ns: Callable[[], int] = time.time_ns,
                  take_commands: Optional[Callable[[], None]] = None) -> None:
         if guard.n != LBR_MNJ:
             raise BridgeConfigError('limits', guard.n, f'the guard must have {LBR_MNJ} joints')
@@ -261,7 +259,6 @@ class FriRemote:
         self.compliance = compliance
         self.on_cycle = on_cycle
         self.take_commands = take_commands
-        self.clock_ns = clock_ns
         self.auto_command = bool(config.auto_command)
         try:
             self._krc_ip = socket.gethostbyname(config.krc_host)
@@ -412,7 +409,7 @@ class FriRemote:
                     self.callback_errors += 1
                     self.last_error = f'take_commands: {type(err).__name__}: {err}'
             mono_ns = time.monotonic_ns()
-            cycle = self._answer(msr, mono_ns)
+            cycle = self._answer(msr, mono_ns, arrival_ns)
             try:
                 sock.sendto(encode_cmd(self._cmd), addr)
             except (OSError, FriCodecError) as err:
@@ -431,7 +428,7 @@ class FriRemote:
                     self.callback_errors += 1
                     self.last_error = f'on_cycle: {type(err).__name__}: {err}'
 
-    def _answer(self, msr: MsrDatagram, mono_ns: int) -> Cycle:
+    def _answer(self, msr: MsrDatagram, mono_ns: int, arrival_ns: int) -> Cycle:
         """Fill self._cmd for ``msr``; return what the hook gets."""
         intf, data, cmd = msr.intf, msr.data, self._cmd
         state, quality, control = intf.state, intf.quality, msr.robot.control
@@ -484,7 +481,9 @@ class FriRemote:
         self._requesting = requesting
         self._last = msr
         self._last_mono_ns = mono_ns
-        return Cycle(msr, self.clock_ns(), q_cmd, stiffness, self._velocity(msr), command_mode, changed)
+        # stamped at the datagram's arrival (the kernel's time, SO_TIMESTAMPNS), not when this thread
+        # got to it: measurements the thread answers late, back to back, keep their true spacing
+        return Cycle(msr, arrival_ns, q_cmd, stiffness, self._velocity(msr), command_mode, changed)
 
     def _request(self, state: FriState, quality: FriQuality, mono_ns: int) -> bool:
         """Whether to ask KRL for command mode this cycle (see KrlHandshake for the retry rule)."""
