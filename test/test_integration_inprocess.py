@@ -44,6 +44,8 @@ SETTLE_S = 1.0          # [s] after command mode, before the targets apply
 STALL_S = 0.025         # [s] 5 periods at 200 Hz: the controller clamps its dt there, so a longer silence
                         # loses trajectory time while the bridges go on with the last command (up to 50 ms)
 RECOVERY_S = 0.5        # [s] left out after a stall or safety stop
+PUSH_EXCURSION_MAX_M = 0.040   # [m] the task's excursion under experiment 1's push (arm 1 at 550 Nm/rad)
+SETTLED_AFTER_PUSH_M = 0.002   # [m] the task error from 1 s after the push on
 PUSH_RECOVERY_S = 4.2   # [s] after the push: compliance.hold_s 0.2 + ramp_s 2.0 (fri_bridge.yaml) + 2 s settle
 TASK_RMS_TARGET_M = 1e-3
 CLOSURE_TARGET_M = 2e-3
@@ -186,6 +188,14 @@ def test_exp1_tracks_within_targets_outside_the_push_and_turns_compliant(ros_con
           f'{e[in_push, TASK].max():.4g} m, closure max {e[in_push, CLOSURE_M].max():.4g} m; '
           f'arm 1 compliance drops {compliance_drops}; samples after the recovery {int((t_mock > push_end).sum())}')
     assert compliance_drops >= 1, 'the push did not make arm 1 compliant'
+    # the paper's promise: compliant at once, stiff again gradually, "which prevented the movements of
+    # the robot": the push is resisted (the task moves by the arm's low stiffness alone, ~30 mm) and
+    # from 1 s after it the task is back on its reference, without ringing
+    released = push['start_s'] + push['duration_s']
+    settled = keep & (t_mock >= released + 1.0)
+    assert e[in_push, TASK].max() <= PUSH_EXCURSION_MAX_M, 'the push was not resisted'
+    assert settled.any() and e[settled, TASK].max() <= SETTLED_AFTER_PUSH_M, \
+        f'the task rings after the push: {e[settled, TASK].max() * 1e3:.2f} mm from 1 s after it'
     after = keep & (t_mock > push_end)
     assert after.sum() >= 5 and rms(e[after, TASK]) <= TASK_RMS_TARGET_M, 'no recovery after the push'
     check_targets(out)

@@ -63,7 +63,10 @@ launch:
       package: vm_fri_mock
       executable: vm-fri-bridge
       params_file: ../params/fri_bridge.yaml
-      parameters: {port: 49938, external_decimation: 5, realtime_priority: 50, compliance: {enabled: true, low_stiffness: [300.0]}}
+      # pushed, arm 1 drops to 550 Nm/rad at once and ramps back to 1000 (the controller meanwhile
+      # commands it without tracking it: no windup, no ringing on release); 550: the 25 Nm push moves
+      # the task by ~30 mm, as the push of the paper's Fig. 6
+      parameters: {port: 49938, external_decimation: 5, realtime_priority: 50, compliance: {enabled: true, low_stiffness: [550.0]}}
     - name: fri_bridge
       namespace: arm2
       package: vm_fri_mock

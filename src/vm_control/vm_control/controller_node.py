@@ -15,7 +15,9 @@ reference/actual, closure reference/actual, errors). The scenario file gives rob
 mechanism, trajectory and controller settings; parameters override the controller settings.
 The ``SafetySupervisor`` decides when commands may move the arms; while it holds them and arm 2
 rides on a base, the controller also holds the base (a zero ``/base/cmd_vel``, at every hold that
-starts and every ``state_divider`` ticks after).
+starts and every ``state_divider`` ticks after). An arm its bridge reports pushed and compliant
+(fri_status ``pushed``, ``compliant``, ``commanded_position``: experiment 1) is run on what was
+commanded to it until it is back near that command (``_compliance``): no windup, no ringing.
 """
 
 from __future__ import annotations
@@ -68,6 +70,9 @@ class ControllerNode(Node):
         self.q_pred = {}              # ... advanced by the commands sent since it arrived [rad]
         self.q_stamp_s = {'arm1': 0.0, 'arm2': 0.0}   # header stamp of each newest measured state [s]
         self.fresh: set[str] = set()  # arms whose state arrived since the last tick
+        # arms pushed while their bridge holds them compliant (experiment 1): commanded, not tracked
+        self.commanded: set[str] = set()
+        self.pushed: set[str] = set()
         self.dq_sent = {}             # the last command of each arm [rad/s]
         self.rejected = 0             # joint states / odometry refused: malformed, non-finite, implausible
         self.stale_states = 0         # joint states not taken as fresh: stamped too long ago or in the future
@@ -193,7 +198,13 @@ class ControllerNode(Node):
             self.stale_states += 1
             self.get_logger().error(f'{key}: joint state not taken as fresh: {problem}', throttle_duration_sec=1.0)
             return
-        self.q[key] = self.q_pred[key] = q
+        self.q[key] = q
+        if key in self.commanded and key not in self.pushed and \
+                float(np.abs(q - self.q_pred[key]).max()) < RETRACK_RAD:
+            self.commanded.discard(key)           # back where it is commanded: tracked again
+            self.get_logger().info(f'{key} back within {RETRACK_RAD} rad of its command: tracked again')
+        if key not in self.commanded or key not in self.q_pred:
+            self.q_pred[key] = q
         self.q_stamp_s[key] = clock_s if stamp_s is None else stamp_s
         self.fresh.add(key)
         self.supervisor.arrived(key, arrival_s)
@@ -212,6 +223,8 @@ class ControllerNode(Node):
         an FRI ``quality`` below OK (BAD, UNACCEPTABLE) counts as out of command mode."""
         for status in msg.status:
             values = {kv.key.lower(): kv.value.strip() for kv in status.values}
+            self._compliance(key, values.get('compliant', 'false').lower() == 'true',
+                             values.get('pushed', 'false').lower() == 'true', values.get('commanded_position'))
             quality_ok = values.get('quality', 'OK').upper() not in _POOR_QUALITY
             if 'command_mode' in values:
                 self.supervisor.command_mode(key, values['command_mode'].lower() == 'true' and quality_ok)
@@ -219,6 +232,31 @@ class ControllerNode(Node):
             if 'state' in values:
                 self.supervisor.command_mode(key, values['state'].upper() in _COMMAND_STATES and quality_ok)
                 return
+
+    def _compliance(self, key: str, compliant: bool, pushed: bool, commanded: str | None) -> None:
+        """While a bridge's arm is pushed and compliant (experiment 1: the stiffness dropped), the
+        controller closes its loop on what it commanded that arm (the bridge's ``commanded_position``,
+        sent at once when the push starts), not on where the push moves it: the push is resisted by
+        the arm's impedance alone, and the command does not wind up ahead of the pushed arm (which
+        would spring past the task on release and ring). Once the push is over and the arm is back
+        within RETRACK_RAD of its command, the measured state is taken again (``_joint_state``); the
+        stiffness may still be rising then, and feedback takes up the lag of a soft arm."""
+        if pushed:
+            self.pushed.add(key)
+        else:
+            self.pushed.discard(key)
+        if compliant and pushed:
+            if key not in self.commanded:
+                self.commanded.add(key)
+                self.get_logger().info(f'{key} pushed, compliant: commanded, not tracked')
+            q_cmd = _numbers(commanded, len(self.q_pred.get(key, ())))
+            if q_cmd is not None:
+                self.q_pred[key] = q_cmd
+        elif not compliant and key in self.commanded:
+            self.commanded.discard(key)
+            if key in self.q:
+                self.q_pred[key] = self.q[key]
+            self.get_logger().info(f'{key} stiff again: tracked on its measured state')
 
     def _odometry(self, msg: Odometry, arrival_s: float) -> None:
         try:
@@ -241,7 +279,8 @@ class ControllerNode(Node):
         self.last_tick_s = now
         self._take_status_and_odometry()
         self._take_joint_states()
-        for key in self.q_pred.keys() - self.fresh:   # no new state: where the last commands took it
+        for key in (self.q_pred.keys() - self.fresh) | (self.commanded & self.q_pred.keys()):
+            # no new state, or a compliant arm: where the last commands took it
             self.q_pred[key] = self.q_pred[key] + self.dq_sent.get(key, 0.0) * dt
         self.fresh.clear()
         decision = self.supervisor.tick(now)
@@ -346,6 +385,15 @@ class ControllerNode(Node):
         super().destroy_node()
 
 
+def _numbers(text: str | None, n: int) -> np.ndarray | None:
+    """``n`` finite numbers from a status value ('0.1 0.2 ...'), else None."""
+    try:
+        values = np.array([float(v) for v in (text or '').split()])
+    except ValueError:
+        return None
+    return values if n and values.shape == (n,) and np.isfinite(values).all() else None
+
+
 def _pose_stamped():
     from geometry_msgs.msg import PoseStamped
     return PoseStamped
@@ -392,6 +440,8 @@ def _controller_process() -> ControllerNode:
     return node
 
 
+# [rad] a pushed arm back this close to its command (every joint) is tracked on its measured state again
+RETRACK_RAD = 0.005
 # the tick thread must not wait a default 5 ms for the GIL whenever the executor thread has work
 GIL_SWITCH_INTERVAL_S = 0.0005
 

@@ -287,7 +287,7 @@ def _text(value: object) -> str:
     if isinstance(value, tuple):
         return ' '.join(_text(v) for v in value)
     if isinstance(value, float):
-        return f'{value:.6g}'
+        return f'{value:.9g}'
     return str(value.name if hasattr(value, 'name') else value)
 
 

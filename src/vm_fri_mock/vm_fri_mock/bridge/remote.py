@@ -181,7 +181,7 @@ class Cycle:
     stiffness: np.ndarray         # commanded joint stiffness sent [Nm/rad]
     dq_msr: Optional[np.ndarray]  # measured joint velocity [rad/s]; None until two measurements
     command_mode: bool            # the KRC is in CMD and the remote commands (not mirroring)
-    changed: bool                 # state, quality, control or command request changed this cycle
+    changed: bool                 # state, quality, control, command request or compliance changed this cycle
 
 
 @dataclass(frozen=True)
@@ -229,8 +229,10 @@ class RemoteStatus:
     position_clamped_cycles: int
     stiffness: tuple
     compliant: bool
+    pushed: bool                        # the external torque is above the compliance threshold now
     compliance_drops: int
     max_tracking_error_rad: Optional[float]
+    commanded_position: Optional[tuple]   # [rad] the position the remote commands now (None before the first)
     last_error: str
 
 
@@ -475,7 +477,9 @@ class FriRemote:
         cmd.krl.int_data = ints
         cmd.cmd.jnt_pos = q_cmd
         cmd.cmd.jnt_stiffness = stiffness
-        key = (state, quality, control, requesting, command_mode)
+        comp = self.compliance       # a push's start and end go out at once: the controller acts on them
+        key = (state, quality, control, requesting, command_mode,
+               comp is not None and comp.compliant, comp is not None and comp.pushed)
         changed = key != self._key
         self._key = key
         self._requesting = requesting
@@ -572,5 +576,8 @@ class FriRemote:
             watchdog_trips=guard.watchdog_trips, velocity_clamped_cycles=guard.velocity_clamped_cycles,
             position_clamped_cycles=guard.position_clamped_cycles,
             stiffness=tuple(float(k) for k in stiffness), compliant=comp.compliant if comp is not None else False,
+            pushed=comp.pushed if comp is not None else False,
             compliance_drops=comp.drops if comp is not None else 0,
-            max_tracking_error_rad=tracking, last_error=self.last_error)
+            max_tracking_error_rad=tracking,
+            commanded_position=None if guard.q is None else tuple(float(x) for x in guard.q),
+            last_error=self.last_error)
