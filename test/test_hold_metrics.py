@@ -76,8 +76,22 @@ def test_vm_plot_writes_the_hold_into_metrics_and_the_figure(exp2_run, tmp_path)
     assert plots.main([str(exp2_run), '--out', str(tmp_path), '--scenario', str(EXP2)]) == 0
     m = json.loads((tmp_path / 'metrics.json').read_text())
     assert m['hold']['deviation_from_reference_max_m'] < 1e-4
+    # the release opened the tools again to where they were before the grasp
+    assert m['hold']['released'] and m['hold']['release_back_to_start_m'] < 1e-4
+    assert any(line.startswith('release: flange distance 300.00 mm') for line in plots.summary(m)), plots.summary(m)
     assert m['grasp_position_max_m'] < 1e-4 and m['grasp_samples'] == 5500     # fixed bases: every step scored
     assert any(line.startswith('hold (6.') and 'tool distance 275.00 mm' in line for line in plots.summary(m)), \
         plots.summary(m)
     assert (tmp_path / 'fig9_hold.png').read_bytes()[:4] == b'\x89PNG'
     assert sorted(p.name for p in tmp_path.glob('*.png')) == ['fig9_hold.png']   # experiment 2's figure only
+
+
+def test_a_run_that_ends_during_the_hold_says_the_release_is_not_complete(exp2_run):
+    run = RunData.from_sim_dir(exp2_run)
+    for name in ('mechanism_reference', 'mechanism_actual'):
+        series = getattr(run, name)
+        keep = series.t < 8.0                         # cut inside the hold
+        setattr(run, name, type(series)(series.t[keep], series.values[keep], series.names))
+    hold = hold_metrics(run, tool_distance(run, load_scenario(EXP2)))
+    assert hold is not None and hold['released'] is False
+    assert 'release: not complete' in ' '.join(plots.summary({'hold': hold}))

@@ -13,6 +13,21 @@ import numpy as np
 from vm_control.run_data import RunData, Series
 
 PLATEAU_TOL_M = 1e-6        # [m] reference samples this close to the grasp value are the hold
+RELEASE_WINDOW_S = 0.5      # [s] the flange distance is averaged this long before the grasp and at the end
+
+
+def _release(t_ref: np.ndarray, z_ref: np.ndarray, distance: Series, hold_end_s: float) -> dict:
+    """Whether the release opened the tools again: the flange distance at the end of the run against
+    the one before the grasp, when the reference has come back to its start (a complete release)."""
+    if t_ref[-1] <= hold_end_s or abs(z_ref[-1] - z_ref[0]) > PLATEAU_TOL_M:
+        return {'released': False}
+    before = distance.values[(distance.t >= t_ref[0] - RELEASE_WINDOW_S) & (distance.t <= t_ref[0]), 0]
+    after = distance.values[distance.t >= distance.t[-1] - RELEASE_WINDOW_S, 0]
+    if before.size == 0 or after.size == 0:
+        return {'released': False}
+    return {'released': True, 'distance_before_grasp_m': float(before.mean()),
+            'distance_after_release_m': float(after.mean()),
+            'release_back_to_start_m': float(abs(after.mean() - before.mean()))}
 
 
 def tool_distance(run: RunData, scenario) -> Series | None:
@@ -47,7 +62,8 @@ def hold_metrics(run: RunData, distance: Series | None) -> dict | None:
     if d.size == 0:
         return None
     mean = float(d.mean())
-    return {'start_s': float(start), 'end_s': float(end), 'samples': int(d.size),
+    out = _release(ref.t, z_ref, distance, end)
+    return {**out, 'start_s': float(start), 'end_s': float(end), 'samples': int(d.size),
             'reference_m': float(z_ref.min()),
             'tool_distance_mean_m': mean, 'tool_distance_min_m': float(d.min()),
             'tool_distance_max_m': float(d.max()),

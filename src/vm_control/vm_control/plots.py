@@ -364,6 +364,12 @@ def summary(m: dict) -> list[str]:
         lines.append(f"hold ({h['end_s'] - h['start_s']:.1f} s): tool distance {h['tool_distance_mean_m'] * 1e3:.2f} mm "
                      f"on average, within ±{h['deviation_from_mean_max_m'] * 1e3:.2f} mm of it; reference "
                      f"{h['reference_m'] * 1e3:.2f} mm, off by {h['deviation_from_reference_max_m'] * 1e3:.2f} mm at most")
+        if h.get('released'):
+            lines.append(f"release: flange distance {h['distance_after_release_m'] * 1e3:.2f} mm at the end, "
+                         f"{h['distance_before_grasp_m'] * 1e3:.2f} mm before the grasp "
+                         f"(back to within {h['release_back_to_start_m'] * 1e3:.2f} mm)")
+        else:
+            lines.append('release: not complete in this run (the reference has not come back to its start)')
     for arm, f in sorted(m.get('fri', {}).items()):
         rate = f", KRC answer rate {f['krc_answer_rate']:.3f}" if f.get('krc_answer_rate') is not None else ''
         lines.append(f"FRI {arm}: {f['answers']}/{f['measurements']} measurements answered{rate}, "
