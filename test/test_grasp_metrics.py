@@ -210,8 +210,9 @@ def test_a_consistent_run_scores_zero_at_every_joint_state(consistent_bag, sim_m
     # by receive times the recorder's burst pairs samples measured up to 100 ms apart: large, and wrong
     assert s['by_log_times']['position_max_m'] > 1e-3
     summary = plots.summary(m)
-    assert summary[0].startswith(f"grasp error at every joint state ({m['grasp_samples']} of arm 1, ")
-    assert summary[1].startswith("task error at the controller's ")
+    assert summary[0].startswith('figures (simulation run): ')
+    assert summary[1].startswith(f"grasp error at every joint state ({m['grasp_samples']} of arm 1, ")
+    assert summary[2].startswith("task error at the controller's ")
 
 
 def test_joint_states_in_another_order_are_taken_by_name(consistent_bag):
@@ -255,7 +256,7 @@ def test_a_mobile_base_without_odometry_is_reported_not_raised(tmp_path, sim_mot
     assert plots.main([str(bag), '--out', str(tmp_path / 'plots')]) == 0
     m = json.loads((tmp_path / 'plots' / 'metrics.json').read_text())
     assert 'grasp_position_rms_m' not in m and '/base/odom' in m['grasp_not_scored']
-    assert plots.summary(m)[0].startswith('grasp error at every joint state: not scored: no /base/odom')
+    assert plots.summary(m)[1].startswith('grasp error at every joint state: not scored: no /base/odom')
     assert 'task_rms_at_ticks_m' in m                       # the rest of the metrics still there
 
 

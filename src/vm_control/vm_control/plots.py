@@ -96,25 +96,29 @@ def figure_task(run: RunData, path: pathlib.Path, marks: Marks, response: Series
     if run.mechanism_reference is None:
         return None
     act, where = _response(run, response)
-    ref = _shifted(run.mechanism_reference, marks.t0)
-    fig, (ax, ax_err) = plt.subplots(2, 1, sharex=True, figsize=(10, 6.5), gridspec_kw={'height_ratios': [2, 1]})
-    _ref_vs_response(ax, ax_err, ref, _shifted(act, marks.t0), 'm', 'task coordinate', marks)
-    ax.set_title(f'{title}\n{run.name}: reference (solid) vs response (dashed, {where})')
-    if detail is not None and act is not None:
-        inset = ax.inset_axes([0.02, 0.05, 0.3, 0.42])
+    ref, act = _shifted(run.mechanism_reference, marks.t0), _shifted(act, marks.t0)
+    if detail is None or act is None:
+        fig, (ax, ax_err) = plt.subplots(2, 1, sharex=True, figsize=(10, 6.5), gridspec_kw={'height_ratios': [2, 1]})
+    else:
+        fig = plt.figure(figsize=(10, 9))
+        grid = fig.add_gridspec(3, 1, height_ratios=[2, 1.4, 1])
+        ax = fig.add_subplot(grid[0])
+        ax_err = fig.add_subplot(grid[2], sharex=ax)
+        ax_detail = fig.add_subplot(grid[1])
         a, b = detail
-        for i in range(len(ref.names)):
+        for i, name in enumerate(ref.names):
             color = _COLORS[i % len(_COLORS)]
             keep = (ref.t >= a) & (ref.t <= b)
-            inset.plot(ref.t[keep], ref.values[keep, i], '-', color=color, lw=1.0)
-            shifted = _shifted(act, marks.t0)
-            keep = (shifted.t >= a) & (shifted.t <= b)
-            inset.plot(shifted.t[keep], shifted.values[keep, i], '--', color=color, lw=1.0)
-        marks.draw(inset, phases=False, label=False)
-        inset.set_xlim(a, b)
-        inset.set_title('detail: the push', fontsize=7)
-        inset.tick_params(labelsize=6)
-        inset.grid(True, alpha=0.3)
+            ax_detail.plot(ref.t[keep], ref.values[keep, i], '-', color=color, lw=1.2, label=f'{name} reference')
+            keep = (act.t >= a) & (act.t <= b)
+            ax_detail.plot(act.t[keep], act.values[keep, i], '--', color=color, lw=1.0, label=f'{name} response')
+        marks.draw(ax_detail, phases=False, label=False)
+        ax_detail.set_xlim(a, b)
+        ax_detail.set_ylabel('detail [m]')
+        ax_detail.set_title(f'detail: {a:.1f}-{b:.1f} s, the push and after', fontsize=9)
+        ax_detail.grid(True, alpha=0.3)
+    _ref_vs_response(ax, ax_err, ref, act, 'm', 'task coordinate', marks)
+    ax.set_title(f'{title}\n{run.name}: reference (solid) vs response (dashed, {where})')
     return _save(fig, path)
 
 
