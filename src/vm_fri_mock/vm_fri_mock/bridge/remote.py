@@ -2,17 +2,18 @@
 
 :class:`FriRemote` binds ``bind_host:port`` (default 127.0.0.1:49938) and runs its own thread:
 blocking ``recvmsg`` with a timeout -> source check -> ``decode_msr`` -> answer -> ``encode_cmd``
--> ``sendto`` the measurement's source address -> ``on_cycle`` hook (the node publishes from it).
-It never waits on anything but the socket. Answer latency (status) = kernel arrival time of the
-measurement (SO_TIMESTAMPNS) -> answer sent, so waits for the CPU or the GIL are included; a
-process that also runs other Python threads should lower ``sys.setswitchinterval`` (the bridge
-node sets 0.2 ms; with the default 5 ms a busy Python thread delays most answers beyond 2 ms).
+-> ``sendto`` the measurement's source address -> ``on_cycle`` hook (the bridge's FRI process
+hands the record to its node from it: vm_fri_mock.bridge.remote_process). It never waits on
+anything but the socket. Answer latency (status) = kernel arrival time of the measurement
+(SO_TIMESTAMPNS) -> answer sent, so waits for the CPU or the GIL are included; a process that also
+runs other Python threads should lower ``sys.setswitchinterval`` (the FRI process sets 0.2 ms; with
+the default 5 ms a busy Python thread delays most answers beyond 2 ms).
 The only state shared with the outside is
 
 * the newest velocity command, one immutable ``(dq, stamp)`` tuple swapped by reference (atomic in
   CPython) by :meth:`FriRemote.submit_velocity` / :meth:`FriRemote.hold`, read once per cycle
   (the ``take_commands`` hook, called in the FRI thread just before each answer, lets the owner
-  submit from there: the bridge node takes its ROS command subscription there, with no executor);
+  submit from there: the FRI process drains the commands its node sent, with no other thread);
 * ``auto_command`` (a bool) and counters, each written by one thread only;
 
 so no lock sits on the answer path. The remote serves one KRC: datagrams from anyone but
