@@ -560,12 +560,6 @@ def test_external_estimates_decimated_joint_states_never(ros):
         node.destroy_node()
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.parametrize('value, needle', [('abc', 'port'), ('70000', 'port')])
 def test_bad_port_exits_non_zero_naming_it(value, needle):
     result = subprocess.run([str(BIN / 'vm-fri-bridge'), '--ros-args', '-r', '__ns:=/arm1', '-p', f'port:={value}'],
@@ -574,30 +568,6 @@ def test_bad_port_exits_non_zero_naming_it(value, needle):
     assert needle in result.stderr + result.stdout
 
 
-def test_bridge_process_answers_the_fake_krc():
-    port = _free_udp_port()
-    proc = subprocess.Popen([str(BIN / 'vm-fri-bridge'), '--ros-args', '-r', '__ns:=/arm2', '-p', f'port:={port}'],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
-    krc = FakeKrc(port)
-    try:
-        deadline = time.monotonic() + 30.0
-        while True:   # until the process has bound its port
-            krc.send()
-            if krc.receive(0.2) is not None:
-                break
-            assert proc.poll() is None, proc.stdout.read()
-            assert time.monotonic() < deadline, 'bridge process never answered'
-        krc.run(100)
-        wait_for(lambda: len(krc.answers) >= 100, what='answers')
-        assert krc.exchange().krl.int_data[0] == 1
-    finally:
-        krc.close()
-        proc.terminate()
-        try:
-            assert proc.wait(20) == 0, 'the bridge did not exit cleanly on SIGTERM'
-        finally:
-            if proc.poll() is None:
-                proc.kill()
                 proc.wait(5)
 
 

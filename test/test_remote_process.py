@@ -149,6 +149,15 @@ def bridge_process():
         proc.stdout.close()
 
 
+def test_a_bridge_process_answers_asks_for_command_mode_and_exits_cleanly_on_sigterm(bridge_process):
+    proc, krc = bridge_process
+    krc.run(100)
+    wait_for(lambda: len(krc.answers) >= 100, what='answers')
+    assert krc.exchange().krl.int_data[0] == 1            # auto_command: it asks KRL for command mode
+    proc.terminate()
+    assert proc.wait(20) == 0, 'the bridge did not exit cleanly on SIGTERM'
+
+
 def test_a_stopped_bridge_node_still_answers_every_measurement(bridge_process):
     proc, krc = bridge_process
     os.kill(proc.pid, signal.SIGSTOP)          # the ROS side frozen (a debugger, a stall in DDS)

@@ -144,7 +144,7 @@ def figure_push(run: RunData, path: pathlib.Path, marks: Marks, response: Series
             axes[1].step(k.t - marks.t0, k.values[:, j], where='post', lw=1.0, label=f'joint {j + 1}')
         axes[1].legend(loc='lower right', fontsize=7, ncol=4)
     else:
-        axes[1].text(0.5, 0.5, 'no fri_status recorded', ha='center', va='center', transform=axes[1].transAxes)
+        _missing(axes[1], 'fri_status')
     axes[1].set_ylabel('arm 1 joint\nstiffness [Nm/rad]')
     tau = run.external_torques.get('arm1')
     if tau is not None:
@@ -152,13 +152,22 @@ def figure_push(run: RunData, path: pathlib.Path, marks: Marks, response: Series
             axes[2].plot(tau.t - marks.t0, tau.values[:, j], lw=0.8, label=f'joint {j + 1}')
         axes[2].legend(loc='upper right', fontsize=7, ncol=4)
     else:
-        axes[2].text(0.5, 0.5, 'no external torques recorded', ha='center', va='center', transform=axes[2].transAxes)
+        _missing(axes[2], 'external torques')
     axes[2].set_ylabel('arm 1 estimated external\njoint torque [Nm]')
-    axes[2].set_xlabel('task time [s]')
+    _finish_panels(axes, marks)
+    return _save(fig, path)
+
+
+def _missing(ax, what: str) -> None:
+    ax.text(0.5, 0.5, f'no {what} recorded', ha='center', va='center', transform=ax.transAxes)
+
+
+def _finish_panels(axes, marks: Marks) -> None:
+    """Stacked panels over task time: the marks on each (named once, on the top one), grids, one x label."""
+    axes[-1].set_xlabel('task time [s]')
     for i, ax in enumerate(axes):
         marks.draw(ax, label=i == 0)
         ax.grid(True, alpha=0.3)
-    return _save(fig, path)
 
 
 def figure_base_motion(run: RunData, path: pathlib.Path, marks: Marks) -> pathlib.Path | None:
@@ -203,19 +212,16 @@ def figure_hold(run: RunData, path: pathlib.Path, marks: Marks, distance: Series
             axes[1].plot(perturbed.t - t0, perturbed.values[:, i], lw=1.0, label=f'joint {i + 1}')
         axes[1].legend(loc='upper right', fontsize=7, ncol=4)
     else:
-        axes[1].text(0.5, 0.5, 'no perturbation recorded', ha='center', va='center', transform=axes[1].transAxes)
+        _missing(axes[1], 'perturbation')
     axes[1].set_ylabel('velocity perturbation\napplied to arm 2 [rad/s]')
     for arm, wrench in sorted(run.wrenches.items()):
         axes[2].plot(wrench.t - t0, np.linalg.norm(wrench.values[:, :3], axis=1), lw=1.0, label=f'|F| at {arm}\'s tool')
     if run.wrenches:
         axes[2].legend(loc='upper right', fontsize=7)
     else:
-        axes[2].text(0.5, 0.5, 'no external wrench recorded', ha='center', va='center', transform=axes[2].transAxes)
+        _missing(axes[2], 'external wrench')
     axes[2].set_ylabel('external force [N]')
-    axes[2].set_xlabel('task time [s]')
-    for i, ax in enumerate(axes):
-        marks.draw(ax, label=i == 0)
-        ax.grid(True, alpha=0.3)
+    _finish_panels(axes, marks)
     axes[0].legend(loc='lower left', fontsize=7)
     return _save(fig, path)
 
