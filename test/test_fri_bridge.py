@@ -568,9 +568,6 @@ def test_bad_port_exits_non_zero_naming_it(value, needle):
     assert needle in result.stderr + result.stdout
 
 
-                proc.wait(5)
-
-
 # ---- one KRC only (issue 10, item 1), cycle times in float32 (2), mirrors beyond the limits (4) ----
 
 def _monitor_datagram(rng: np.random.Generator) -> MsrDatagram:
