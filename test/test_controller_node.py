@@ -113,6 +113,9 @@ def test_tracks_with_the_base_driving_its_circle(rig_factory):
     assert np.sqrt(np.mean(errors[:, 0] ** 2)) < 1e-3 and np.percentile(errors[:, 1], 95) < 2e-3, errors[-1]
 
 
+LOSS_TICKS, STALE_TICKS, DELIVERY_TICKS = 25, 3, 5   # loss_after_s / 2 ms; stale_cycles; in flight
+
+
 def test_losing_one_arm_stops_both_within_three_cycles_and_resumes(rig_factory):
     rig = rig_factory(EXP1)
     arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
@@ -124,11 +127,14 @@ def test_losing_one_arm_stops_both_within_three_cycles_and_resumes(rig_factory):
     time.sleep(0.3)
     with arm2.lock:
         after = [c for t, c in arm2.commands if t > t_stop]
-    period = 1.0 / 500.0
-    # every command after the loss is zero, but for those computed within 3 cycles (+ delivery)
-    late = [c for t, c in arm2.commands if t > t_stop + 3 * period + 0.05]
-    assert late and all(np.all(c == 0.0) for c in late)
-    assert any(np.all(c == 0.0) for c in after)
+    # counted in commands (one a tick), not in this busy process's receive times: the loss is known
+    # after loss_after_s (25 ticks of 2 ms without a state), both arms stop within 3 ticks of it, and
+    # a few commands published before may still be on their way; from the first zero on, all are zero
+    nonzero = [bool(np.any(c != 0.0)) for c in after]
+    first_zero = nonzero.index(False) if False in nonzero else len(nonzero)
+    assert first_zero < len(nonzero), 'no zero command after the loss'
+    assert first_zero <= LOSS_TICKS + STALE_TICKS + DELIVERY_TICKS, f'{first_zero} moving commands after the loss'
+    assert not any(nonzero[first_zero:]), 'a command moved again before the arm came back'
     # resume: fade in, no jump (commands grow from zero)
     n_before = len(arm2.commands)
     arm1.publishing = True
