@@ -11,6 +11,8 @@ the previous sample), then the task value.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 import pinocchio as pin
 
@@ -19,9 +21,10 @@ from vm_control.run_data import RunData, Series
 __all__ = ['task_response']
 
 
-def task_response(run: RunData, scenario) -> Series | None:
+def task_response(run: RunData, scenario, progress: Callable[[int, int], None] | None = None) -> Series | None:
     """x0 at arm 1's joint-state times (run time), names as the mechanism reference; None when the
-    run or the scenario lacks what it needs."""
+    run or the scenario lacks what it needs. ``progress(done, total)`` is called every 10 %
+    (a 10 min bag holds 300 000 joint states: about two minutes here)."""
     ref = run.mechanism_reference
     if scenario is None or ref is None or not {'arm1', 'arm2'} <= run.joints.keys():
         return None
@@ -39,7 +42,10 @@ def task_response(run: RunData, scenario) -> Series | None:
     poses = closure.at(t) if closure is not None else None
     q0 = np.array(scenario.q0_init, dtype=float)
     out = np.empty((t.size, len(ref.names)))
+    every = max(1, t.size // 10)
     for k in range(t.size):
+        if progress is not None and k and k % every == 0:
+            progress(k, t.size)
         T = T_fixed
         if poses is not None:
             x, y, z, qx, qy, qz, qw = poses[k]
