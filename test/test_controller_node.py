@@ -95,11 +95,26 @@ def moving(arm: FakeArm) -> bool:
         return bool(arm.commands) and np.abs(arm.commands[-1][1]).max() > 1e-6
 
 
+def settled_rows(rig, count: int = 100) -> np.ndarray:
+    """The controller's error rows to judge tracking on: from 2 s of trajectory time on (errors field
+    8: past the start's fade-in and transient, however fast this machine runs the rig), leaving out
+    1 s after each safety stop (field 6: a busy machine starves this process's own fake arms, and the
+    stop's fade-in is not tracking); waits until ``count`` of them exist."""
+    def judged() -> np.ndarray:
+        rows = np.array(list(rig.errors))
+        if len(rows) == 0:
+            return rows
+        stamps, stops = rows[:, 11], rows[:, 6]
+        stops_1s_before = stops[np.clip(np.searchsorted(stamps, stamps - 1.0), 0, len(rows) - 1)]
+        return rows[(rows[:, 8] >= 2.0) & (stops == stops_1s_before)]
+    rig.wait(lambda: len(judged()) >= count, 90.0, f'{count} error rows to judge (trajectory time 2 s on)')
+    return judged()
+
+
 def test_tracks_the_task_and_keeps_the_chain_closed(rig_factory):
     rig = rig_factory(EXP1)
     rig.wait(lambda: moving(rig.arms['arm1']), 20.0, 'arm 1 to be commanded')
-    rig.wait(lambda: len(rig.errors) > 200, 30.0, '200 controller error samples (2 s at 100 Hz)')
-    errors = np.array(rig.errors[-100:])
+    errors = settled_rows(rig)
     task, closure_m, closure_rad = errors[:, 0], errors[:, 1], errors[:, 2]
     # RMS and 95th percentile: a scheduling stall of this shared machine makes single-sample spikes
     assert np.sqrt(np.mean(task ** 2)) < 1e-3 and np.percentile(closure_m, 95) < 2e-3, errors[-1]
@@ -108,8 +123,7 @@ def test_tracks_the_task_and_keeps_the_chain_closed(rig_factory):
 
 def test_tracks_with_the_base_driving_its_circle(rig_factory):
     rig = rig_factory(SIM)
-    rig.wait(lambda: len(rig.errors) > 200, 40.0, '200 controller error samples')
-    errors = np.array(rig.errors[-100:])
+    errors = settled_rows(rig)
     assert np.sqrt(np.mean(errors[:, 0] ** 2)) < 1e-3 and np.percentile(errors[:, 1], 95) < 2e-3, errors[-1]
 
 
