@@ -351,3 +351,10 @@ def test_odometry_round_trip():
 
 def test_pose_stamped_type():
     assert isinstance(cv.matrix_to_pose_stamped(np.eye(4), 'f'), PoseStamped)
+
+
+def test_status_numbers_reads_a_list_value_or_says_none():
+    from vm_msgs_py.conversions import status_numbers
+    np.testing.assert_array_equal(status_numbers('0.5 -1 2e-3'), [0.5, -1.0, 0.002])
+    assert status_numbers('0.5 -1', 3) is None and status_numbers('', None) is None and status_numbers(None) is None
+    assert status_numbers('1 nan') is None and status_numbers('1 x') is None

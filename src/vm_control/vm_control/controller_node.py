@@ -40,7 +40,8 @@ from vm_control.errors import VmError
 from vm_control.state_check import JointStateCheck
 from vm_control.supervisor import SafetySupervisor
 from vm_msgs_py.conversions import (arrays_to_joint_state, float64_array_to_msg, joint_state_to_arrays,
-                                    matrix_to_pose_stamped, odometry_to_matrix_twist, rotation_to_quaternion)
+                                    matrix_to_pose_stamped, odometry_to_matrix_twist, rotation_to_quaternion,
+                                    status_numbers)
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.polled import PolledSubscription
 from vm_msgs_py.serialized import SerializedTemplate
@@ -249,7 +250,7 @@ class ControllerNode(Node):
             if key not in self.commanded:
                 self.commanded.add(key)
                 self.get_logger().info(f'{key} pushed, compliant: commanded, not tracked')
-            q_cmd = _numbers(commanded, len(self.q_pred.get(key, ())))
+            q_cmd = status_numbers(commanded, len(self.q_pred[key])) if key in self.q_pred else None
             if q_cmd is not None:
                 self.q_pred[key] = q_cmd
         elif not compliant and key in self.commanded:
@@ -383,15 +384,6 @@ class ControllerNode(Node):
             if sub is not None:
                 sub.destroy()
         super().destroy_node()
-
-
-def _numbers(text: str | None, n: int) -> np.ndarray | None:
-    """``n`` finite numbers from a status value ('0.1 0.2 ...'), else None."""
-    try:
-        values = np.array([float(v) for v in (text or '').split()])
-    except ValueError:
-        return None
-    return values if n and values.shape == (n,) and np.isfinite(values).all() else None
 
 
 def _pose_stamped():

@@ -17,6 +17,7 @@ from rclpy.serialization import deserialize_message
 
 from vm_control.bag.reader import BagReader
 from vm_control.run_data import RunData, Series
+from vm_msgs_py.conversions import status_numbers
 from vm_msgs_py.topics import msg_class, topic_name
 
 _ARM_TOPIC = re.compile(r'^/([^/]+)/joint_states$')
@@ -183,11 +184,8 @@ def _add_stiffness(run: RunData, arm: str, items: list, t: np.ndarray) -> None:
     rows, kept = [], []
     for i, (_, msg) in enumerate(items):
         values = {kv.key: kv.value for kv in msg.status[0].values} if msg.status else {}
-        try:
-            k = [float(v) for v in values.get('stiffness', '').split()]
-        except ValueError:
-            continue
-        if k and (not rows or len(k) == len(rows[0])):
+        k = status_numbers(values.get('stiffness'), len(rows[0]) if rows else None)
+        if k is not None:
             rows.append(k)
             kept.append(i)
     if len(rows) >= 2:

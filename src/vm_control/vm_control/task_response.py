@@ -14,7 +14,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
-import pinocchio as pin
+from vm_msgs_py.conversions import quaternion_to_rotation
 
 from vm_control.run_data import RunData, Series
 
@@ -50,7 +50,7 @@ def task_response(run: RunData, scenario, progress: Callable[[int, int], None] |
         if poses is not None:
             x, y, z, qx, qy, qz, qw = poses[k]
             T = np.eye(4)
-            T[:3, :3] = pin.Quaternion(qw, qx, qy, qz).normalized().toRotationMatrix()
+            T[:3, :3] = quaternion_to_rotation(qx, qy, qz, qw, 'closure reference')
             T[:3, 3] = (x, y, z)
         T0s = vr.mechanism_pose_from(q1[k], q2[k], T)
         q0 = mechanism.inverse(T0s, q0, iterations=10)

@@ -196,6 +196,19 @@ def msg_to_float64_array(msg: Float64MultiArray, check_finite: bool = True) -> n
 
 # ---- rotations ----
 
+def status_numbers(text: Optional[str], n: Optional[int] = None) -> Optional[np.ndarray]:
+    """The numbers of a DiagnosticStatus value written as a list ('0.1 0.2 ...', as the FRI bridge
+    writes ``stiffness`` and ``commanded_position``): finite float64, ``n`` of them when given; None
+    when the text is not that."""
+    try:
+        values = np.array([float(v) for v in (text or '').split()])
+    except ValueError:
+        return None
+    if values.size == 0 or (n is not None and values.shape != (n,)) or not np.isfinite(values).all():
+        return None
+    return values
+
+
 def quaternion_to_rotation(x: float, y: float, z: float, w: float,
                            what: str = 'quaternion') -> np.ndarray:
     """Rotation matrix of the quaternion (x, y, z, w), normalised first.
