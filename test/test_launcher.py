@@ -205,7 +205,7 @@ def test_launch_file_nodes_match_launch_spec(launch_file, tmp_path, monkeypatch)
     description = namespace['generate_launch_description']()
     actions = description.args[0]
     declared = {a.args[0] for a in actions if isinstance(a, classes['DeclareLaunchArgument'])}
-    assert declared == {'scenario', 'record', 'duration'}
+    assert declared == {'scenario', 'record', 'duration', 'viz', 'viz_port'}
     default = next(a for a in actions if a.args[0] == 'scenario').kwargs['default_value']
     assert default == str(CONFIG.resolve() / 'scenarios' / launch_file.replace('.launch.py', '.yaml'))
     opaque, = [a for a in actions if isinstance(a, classes['OpaqueFunction'])]
@@ -230,6 +230,12 @@ def test_launch_file_nodes_match_launch_spec(launch_file, tmp_path, monkeypatch)
     assert recorder.kwargs['cmd'] == launch_spec.record_command(spec, tmp_path / 'b')
     timer, = [a for a in launched if isinstance(a, classes['TimerAction'])]
     assert timer.kwargs['period'] == 3.0
+    # viz:=true puts the live view first, as vm-launch --viz does
+    context.launch_configurations.update(viz='true', viz_port='9001')
+    viewed = [a.kwargs for a in opaque.kwargs['function'](context) if isinstance(a, classes['Node'])]
+    assert [n['name'] for n in viewed] == ['vm_viz'] + [n.name for n in spec.nodes]
+    params = next(p for p in viewed[0]['parameters'] if isinstance(p, dict))
+    assert viewed[0]['executable'] == 'vm-viz' and params['port'] == 9001 and {'host', 'scenario_file'} <= set(params)
 
 
 # ---- bad input: one line, exit 2, nothing started ----
@@ -434,3 +440,45 @@ def test_sigint_to_the_launcher_reaches_every_child(tmp_path):
     for pid in pids:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
+
+
+def test_viz_adds_the_live_view_first_with_the_scenario_host_and_port(capsys):
+    scenario = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
+    assert launcher.main([str(scenario), '--viz', '--viz-port', '9123', '--set', 'vm_viz.rate_hz:=20.0',
+                          '--dry-run']) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if ': ' in line and not line.startswith('(')]
+    label, cmd = lines[0].split(': ', 1)
+    assert label == 'vm_viz' and 'vm-viz --ros-args -r __node:=vm_viz' in cmd, lines[0]
+    params_file = cmd.split('--params-file ')[-1].split()[0]
+    params = yaml.safe_load(pathlib.Path(params_file).read_text())['/**']['ros__parameters']
+    assert params == {'scenario_file': str(scenario.resolve()), 'host': '127.0.0.1', 'port': 9123, 'rate_hz': 20.0}
+    assert [line.split(': ')[0] for line in lines[1:]][-1] == 'fri_mock'   # the scenario's nodes as they were
+
+
+def test_without_viz_there_is_no_view_and_a_bad_port_is_refused(capsys):
+    scenario = str(CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml')
+    assert launcher.main([scenario, '--dry-run']) == 0
+    assert 'vm_viz' not in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_:
+        launcher.main([scenario, '--viz', '--viz-port', '70000'])
+    assert exit_.value.code == 2 and '--viz-port must be 0..65535, got 70000' in capsys.readouterr().err
+
+
+def test_viz_refuses_a_launch_that_has_a_vm_viz_node_already(tmp_path, capsys):
+    launch = {'nodes': [{'name': 'vm_viz', 'cmd': STUBBORN}]}
+    assert launcher.main([str(write_scenario(tmp_path, launch)), '--viz', '--dry-run']) == 2
+    assert "--viz: the launch has a node 'vm_viz' already" in capsys.readouterr().err
+
+
+def test_the_nodes_after_a_node_with_a_ready_line_start_once_it_is_ready():
+    """vm-viz's readers must exist before the publishers move: the launcher waits for its ready line."""
+    import io
+    slow = [sys.executable, '-c', 'import time; time.sleep(1.0); print("stamp %.6f ready now" % time.time(), flush=True); '
+                                  'time.sleep(30)']
+    after = [sys.executable, '-c', 'import time; print("stamp %.6f started" % time.time(), flush=True); time.sleep(30)']
+    out, err = io.StringIO(), io.StringIO()
+    supervisor = launcher.Supervisor(sigterm_timeout_s=2.0, sigkill_timeout_s=2.0, out=out, err=err)
+    supervisor.run([('slow', slow, False), ('after', after, False)], None, duration_s=2.5,
+                   ready={'slow': 'ready now'})
+    stamps = {line.split()[-1]: float(line.split()[2]) for line in out.getvalue().splitlines() if ' stamp ' in line}
+    assert stamps['started'] >= stamps['now'], (stamps, err.getvalue())

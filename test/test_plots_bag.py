@@ -13,6 +13,8 @@ from vm_control import plots
 from vm_control.bag import BagWriter
 from vm_control.run_data import Series
 from vm_control.run_data_bag import run_from_bag
+from vm_control.scene_figure import read_scene
+from vm_control.scene_messages import ENTITIES_TOPIC, TRANSFORMS_TOPIC
 from vm_msgs_py.conversions import arrays_to_joint_state, float64_array_to_msg, matrix_to_pose_stamped
 from vm_msgs_py.schemas import trim_cdr
 from vm_msgs_py.topics import topic_name
@@ -87,7 +89,11 @@ def test_vm_plot_on_a_bag_writes_figures_and_recomputed_metrics(bag, tmp_path):
     assert plots.main([str(bag), '--out', str(tmp_path)]) == 0
     # the scenario from the bag: experiment 2's figure, and no other
     assert (tmp_path / 'fig9_hold.png').read_bytes()[:4] == b'\x89PNG'
-    assert sorted(p.name for p in tmp_path.glob('*.png')) == ['fig9_hold.png']
+    assert sorted(p.name for p in tmp_path.glob('*.png')) == ['fig9_hold.png', 'scene.png']
+    # and the run as the live view shows it: one frame every 1/30 s of arm 1's states (100 Hz here)
+    scene = read_scene(tmp_path / 'scene.mcap')
+    stamps = run_from_bag(bag).joints['arm1'].stamps
+    assert len(scene[TRANSFORMS_TOPIC]) == len(scene[ENTITIES_TOPIC]) == pytest.approx(30 * np.ptp(stamps), abs=2)
     m = json.loads((tmp_path / 'metrics.json').read_text())
     assert m['task_rms_at_ticks_m'] == pytest.approx(TASK_OFFSET, rel=1e-6)
     assert m['closure_max_at_ticks_m'] == pytest.approx(0.0005, rel=1e-6)
@@ -95,7 +101,7 @@ def test_vm_plot_on_a_bag_writes_figures_and_recomputed_metrics(bag, tmp_path):
     # and every joint state of arm 1 after the settle (from the first reference, t = 0), by header stamps
     assert m['grasp_samples'] == 400 and m['grasp_scoring']['time_base'] == 'header stamps'
     assert np.isfinite(m['grasp_position_rms_m']) and m['grasp_scoring']['base2_in_base1'] == 'fixed (scenario)'
-    assert plots.summary(m)[0] == 'figures (hold run): fig9_hold.png'
+    assert plots.summary(m)[0] == 'figures (hold run): fig9_hold.png, scene.mcap, scene.png'
     assert plots.summary(m)[1].startswith('grasp error at every joint state (400 of arm 1, 1.0-5.0 s, '
                                           'by header stamps): ')
     assert m['topic_counts'][topic_name('velocity_commands', 'arm2')] == 500

@@ -1,6 +1,7 @@
 <?xml version="1.0"?>
 <!--
-  KUKA LWR 4+ (7 DOF): kinematics, limits and placeholder inertials; no meshes.
+  KUKA LWR 4+ (7 DOF): kinematics, limits, placeholder inertials and visuals that are simple
+  primitives (cylinders) drawn at the link dimensions; no meshes.
 
   Source of every number: /work/shared/robots/ROBOTS.md, "KUKA LWR 4+" (high confidence).
   * Joint origins: all on the parent's z axis at q = 0, rpy = 0; A1 0.11, A2 0.2005, E1 0.20,
@@ -15,6 +16,12 @@
     (the other published set is 200, 200, 100, 100, 100, 30, 30 Nm).
   * Masses: ROBOTS.md (CAD-derived). Centres of mass (mid-segment) and inertia tensors (solid
     sphere, r = 0.05 m: I = 0.001 * m) are placeholders: no source, do not use for dynamics.
+  * Visuals: one cylinder per link with a segment, from the link's joint origin to the next joint's
+    origin (its own z axis), so the drawing follows the kinematics; link_6 (A5 to A6, length 0) has
+    none. Radii are DRAWN, NOT MEASURED (ROBOTS.md gives no diameters; the arm is roughly
+    0.12-0.13 m across): base 0.07, links 1-5 0.06, link_7 0.035 [m]. The flange is a disk of
+    radius 0.04, 0.01 thick, whose top face is the flange frame (drawn). KUKA orange 1 0.4 0 1,
+    flange dark grey 0.3 0.3 0.3 1.
   Radians: 170 deg = 2.9670597283903604, 120 deg = 2.0943951023931953,
   112.5 deg/s = 1.9634954084936207 rad/s, 180 deg/s = 3.141592653589793 rad/s.
 -->
@@ -25,6 +32,16 @@
       <mass value="1.210"/>
       <inertia ixx="0.00121" iyy="0.00121" izz="0.00121" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: base to A1, z 0 to 0.11; radius 0.07 drawn, not measured. -->
+    <visual>
+      <origin xyz="0 0 0.055" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.07" length="0.11"/>
+      </geometry>
+      <material name="kuka_orange">
+        <color rgba="1 0.4 0 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- A1: ROBOTS.md origin z 0.11, axis +z, +-170 deg, 112.5 deg/s, 176 Nm -->
@@ -41,6 +58,16 @@
       <mass value="2.303"/>
       <inertia ixx="0.002303" iyy="0.002303" izz="0.002303" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: A1 to A2, z 0 to 0.2005; radius 0.06 drawn (arm ~0.12 m across). -->
+    <visual>
+      <origin xyz="0 0 0.10025" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.06" length="0.2005"/>
+      </geometry>
+      <material name="kuka_orange">
+        <color rgba="1 0.4 0 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- A2: ROBOTS.md origin z 0.2005, axis -y, +-120 deg, 112.5 deg/s, 176 Nm -->
@@ -57,6 +84,16 @@
       <mass value="2.303"/>
       <inertia ixx="0.002303" iyy="0.002303" izz="0.002303" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: A2 to E1, z 0 to 0.20; radius 0.06 drawn. -->
+    <visual>
+      <origin xyz="0 0 0.1" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.06" length="0.2"/>
+      </geometry>
+      <material name="kuka_orange">
+        <color rgba="1 0.4 0 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- E1: ROBOTS.md origin z 0.20, axis +z, +-170 deg, 112.5 deg/s, 100 Nm -->
@@ -73,6 +110,16 @@
       <mass value="2.303"/>
       <inertia ixx="0.002303" iyy="0.002303" izz="0.002303" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: E1 to A3, z 0 to 0.20; radius 0.06 drawn. -->
+    <visual>
+      <origin xyz="0 0 0.1" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.06" length="0.2"/>
+      </geometry>
+      <material name="kuka_orange">
+        <color rgba="1 0.4 0 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- A3: ROBOTS.md origin z 0.20, axis +y, +-120 deg, 112.5 deg/s, 100 Nm -->
@@ -89,6 +136,16 @@
       <mass value="2.303"/>
       <inertia ixx="0.002303" iyy="0.002303" izz="0.002303" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: A3 to A4, z 0 to 0.20; radius 0.06 drawn. -->
+    <visual>
+      <origin xyz="0 0 0.1" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.06" length="0.2"/>
+      </geometry>
+      <material name="kuka_orange">
+        <color rgba="1 0.4 0 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- A4: ROBOTS.md origin z 0.20, axis +z, +-170 deg, 180 deg/s, 100 Nm -->
@@ -105,6 +162,16 @@
       <mass value="1.601"/>
       <inertia ixx="0.001601" iyy="0.001601" izz="0.001601" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: A4 to A5 (wrist point), z 0 to 0.19; radius 0.06 drawn. -->
+    <visual>
+      <origin xyz="0 0 0.095" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.06" length="0.19"/>
+      </geometry>
+      <material name="kuka_orange">
+        <color rgba="1 0.4 0 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- A5: ROBOTS.md origin z 0.19, axis -y, +-120 deg, 112.5 deg/s, 38 Nm -->
@@ -137,6 +204,16 @@
       <mass value="0.109"/>
       <inertia ixx="0.000109" iyy="0.000109" izz="0.000109" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: wrist point to flange, z 0 to 0.078; radius 0.035 drawn (< the flange disk). -->
+    <visual>
+      <origin xyz="0 0 0.039" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.035" length="0.078"/>
+      </geometry>
+      <material name="kuka_orange">
+        <color rgba="1 0.4 0 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- Tool flange: ROBOTS.md "A6 0.078 to the flange". -->
@@ -145,5 +222,16 @@
     <child link="flange"/>
     <origin xyz="0 0 0.078" rpy="0 0 0"/>
   </joint>
-  <link name="flange"/>
+  <link name="flange">
+    <!-- Visual: flange disk, z -0.01 to 0 (top face = flange frame); radius 0.04 drawn. -->
+    <visual>
+      <origin xyz="0 0 -0.005" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.04" length="0.01"/>
+      </geometry>
+      <material name="flange_grey">
+        <color rgba="0.3 0.3 0.3 1"/>
+      </material>
+    </visual>
+  </link>
 </robot>

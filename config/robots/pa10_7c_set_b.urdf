@@ -1,7 +1,8 @@
 <?xml version="1.0"?>
 <!--
   Mitsubishi PA10-7C (7 DOF), length set B (the second published set; kept for comparison, not the default).
-  Kinematics, limits and placeholder inertials; no meshes.
+  Kinematics, limits, placeholder inertials and visuals that are simple primitives (cylinders)
+  drawn at the link dimensions; no meshes.
 
   Source of every number: /work/shared/robots/ROBOTS.md, "Mitsubishi PA10-7C" (medium confidence).
   * Segments [m]: base to S2 0.315, S2 to E1 0.45, E1 to W1 0.5, W1 to flange 0.08.
@@ -19,6 +20,13 @@
   * Masses [kg]: ROBOTS.md, base 3.04, links 9.78, 8.41, 3.52, 4.31, 3.45, 1.46, 0.24. Centres of
     mass (mid-segment) and inertia tensors (solid sphere, r = 0.05 m: I = 0.001 * m) are
     placeholders: no source, do not use for dynamics.
+  * Visuals: one cylinder per link with a segment, from the link's joint origin to the next joint's
+    origin (its own z axis), so the drawing follows the kinematics: link_1 (base to S2, 0.315, also
+    stands for the base), link_3, link_5, link_7; base_link and the roll-joint links 2, 4, 6
+    (length 0) have none. Radii are DRAWN, NOT MEASURED (ROBOTS.md gives no diameters):
+    0.07, 0.06, 0.05, 0.035 [m] from the shoulder out. The flange is a disk of radius 0.04,
+    0.01 thick, whose top face is the flange frame (drawn). Light grey 0.9 0.9 0.9 1, flange dark
+    grey 0.3 0.3 0.3 1.
 -->
 <robot name="pa10_7c_set_b">
   <link name="base_link">
@@ -43,6 +51,16 @@
       <mass value="9.78"/>
       <inertia ixx="0.00978" iyy="0.00978" izz="0.00978" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: base to S2 (covers the base), z 0 to 0.315; radius 0.07 drawn, not measured. -->
+    <visual>
+      <origin xyz="0 0 0.1575" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.07" length="0.315"/>
+      </geometry>
+      <material name="pa10_white">
+        <color rgba="0.9 0.9 0.9 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- S2: origin z 0.315, axis +y, +-94 deg, 1 rad/s (assumed), 200 Nm (lab clamp) -->
@@ -75,6 +93,16 @@
       <mass value="3.52"/>
       <inertia ixx="0.00352" iyy="0.00352" izz="0.00352" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: S2 to E1, z 0 to 0.45; radius 0.06 drawn. -->
+    <visual>
+      <origin xyz="0 0 0.225" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.06" length="0.45"/>
+      </geometry>
+      <material name="pa10_white">
+        <color rgba="0.9 0.9 0.9 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- E1: origin z 0.45, axis +y, +-137 deg, 2 rad/s (assumed), 80 Nm (lab clamp) -->
@@ -107,6 +135,16 @@
       <mass value="3.45"/>
       <inertia ixx="0.00345" iyy="0.00345" izz="0.00345" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: E1 to W1, z 0 to 0.5; radius 0.05 drawn. -->
+    <visual>
+      <origin xyz="0 0 0.25" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.05" length="0.5"/>
+      </geometry>
+      <material name="pa10_white">
+        <color rgba="0.9 0.9 0.9 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- W1: origin z 0.5, axis +y, +-165 deg, 2 pi rad/s (assumed), 15 Nm (lab clamp) -->
@@ -139,6 +177,16 @@
       <mass value="0.24"/>
       <inertia ixx="0.00024" iyy="0.00024" izz="0.00024" ixy="0" ixz="0" iyz="0"/>
     </inertial>
+    <!-- Visual: W1 to flange, z 0 to 0.08; radius 0.035 drawn (< the flange disk). -->
+    <visual>
+      <origin xyz="0 0 0.04" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.035" length="0.08"/>
+      </geometry>
+      <material name="pa10_white">
+        <color rgba="0.9 0.9 0.9 1"/>
+      </material>
+    </visual>
   </link>
 
   <!-- Tool flange: W1 to flange 0.08 m (set B). -->
@@ -147,5 +195,16 @@
     <child link="flange"/>
     <origin xyz="0 0 0.08" rpy="0 0 0"/>
   </joint>
-  <link name="flange"/>
+  <link name="flange">
+    <!-- Visual: flange disk, z -0.01 to 0 (top face = flange frame); radius 0.04 drawn. -->
+    <visual>
+      <origin xyz="0 0 -0.005" rpy="0 0 0"/>
+      <geometry>
+        <cylinder radius="0.04" length="0.01"/>
+      </geometry>
+      <material name="flange_grey">
+        <color rgba="0.3 0.3 0.3 1"/>
+      </material>
+    </visual>
+  </link>
 </robot>

@@ -30,6 +30,7 @@ setup(
             'vm-record = vm_control.recorder_node:main',
             'vm-play = vm_control.player:main',
             'vm-plot = vm_control.plots:main',
+            'vm-viz = vm_control.viz_node:main',
         ],
     },
 )

@@ -55,6 +55,8 @@ from vm_control.config_reader import Section
 from vm_control.errors import ConfigError
 
 RECORDER_LABEL = 'recorder'
+VIZ_LABEL = 'vm_viz'
+VIZ_READY = 'Foxglove view of'     # vm-viz's line once its subscriptions and server exist
 DEFAULT_RECORD_COMMAND = ('vm-record',)          # resolved in package vm_control, like `ros2 run`
 _NAME_TOKEN = re.compile(r'^[A-Za-z_][A-Za-z0-9_]*$')
 _PLACEHOLDER = re.compile(r'\$\(([^)]*)\)')
@@ -209,6 +211,22 @@ def apply_sets(spec: LaunchSpec, texts: Iterable[str]) -> LaunchSpec:
     return dataclasses.replace(spec, nodes=tuple(nodes[n.label] for n in spec.nodes))
 
 
+def with_viz(spec: LaunchSpec, host: str = '127.0.0.1', port: int = 8765) -> LaunchSpec:
+    """The spec with the live view (``vm-viz``, node ``vm_viz``) serving the scenario on ``host:port``.
+
+    It starts first, and the launcher waits for its ``VIZ_READY`` line before the other nodes: a new
+    DDS reader matching a writer stalls that writer's publish for tens of ms (Fast DDS, measured
+    here), which must happen as the writers are created, not while the arms move (a bridge's state
+    gap of 50 ms is a safety stop).
+    Raises: LaunchError if the launch already has a node ``vm_viz``.
+    """
+    if any(n.label == VIZ_LABEL for n in spec.nodes):
+        raise LaunchError(f'--viz: the launch has a node {VIZ_LABEL!r} already')
+    viz = NodeSpec(name=VIZ_LABEL, label=VIZ_LABEL, package='vm_control', executable='vm-viz',
+                   parameters={'scenario_file': str(spec.scenario_path), 'host': host, 'port': port})
+    return dataclasses.replace(spec, nodes=(viz, *spec.nodes))
+
+
 def resolve_executable(package: Optional[str], executable: str) -> str:
     """The file ``ros2 run <package> <executable>`` would run; absolute paths are taken as they are.
 
@@ -348,7 +366,8 @@ def ros2_launch_description(scenario: str):
     """The LaunchDescription of ``config/scenarios/<scenario>.yaml`` for ``ros2 launch`` (full ROS 2).
 
     Launch arguments: ``scenario:=PATH`` (another scenario file), ``record:=DIR`` (also run the
-    recorder), ``duration:=S`` (shut down after S seconds). Nodes with ``required: true`` shut the
+    recorder), ``duration:=S`` (shut down after S seconds), ``viz:=true`` (also the live view,
+    :func:`with_viz`, on ``viz_port:=8765``). Nodes with ``required: true`` shut the
     launch down when they exit. Imports launch and launch_ros, which only a full ROS 2 has.
     """
     from launch import LaunchDescription
@@ -361,6 +380,8 @@ def ros2_launch_description(scenario: str):
     def nodes(context):
         conf = context.launch_configurations
         spec = load_launch(conf['scenario'])
+        if conf.get('viz', 'false').lower() == 'true':
+            spec = with_viz(spec, port=int(conf.get('viz_port') or 8765))
         actions = []
         if conf.get('record'):
             actions.append(ExecuteProcess(cmd=record_command(spec, conf['record']), name=RECORDER_LABEL,
@@ -383,6 +404,8 @@ def ros2_launch_description(scenario: str):
         DeclareLaunchArgument('scenario', default_value=default, description='scenario file'),
         DeclareLaunchArgument('record', default_value='', description='also record into this bag directory'),
         DeclareLaunchArgument('duration', default_value='', description='shut down after this many seconds'),
+        DeclareLaunchArgument('viz', default_value='false', description='also serve the live view to Foxglove'),
+        DeclareLaunchArgument('viz_port', default_value='8765', description='port of the live view'),
         OpaqueFunction(function=nodes),
     ])
 

@@ -1,4 +1,4 @@
-"""``vm-launch SCENARIO [--duration S] [--record DIR] [--set node.param:=value ...]``: run a scenario's nodes.
+"""``vm-launch SCENARIO [--duration S] [--record DIR] [--viz] [--set node.param:=value ...]``: run a scenario's nodes.
 
 Starts every node of the scenario's ``launch:`` section (see :mod:`vm_control.launch_spec`) as its
 own process, with the command line launch_ros would build, and supervises them as ``ros2 launch``
@@ -6,7 +6,8 @@ does: each output line is prefixed with ``[label]``; Ctrl-C (SIGINT) or SIGTERM 
 ``--duration``, the exit of a ``required`` node or of every node ends the launch; then every child
 gets SIGINT, SIGTERM after ``--sigterm-timeout``, SIGKILL after ``--sigkill-timeout`` more, in
 reverse start order. ``--record DIR`` starts the recorder (``vm-record -o DIR``) first and stops it
-last, with SIGINT, so that it finalises the bag. A node that dies is reported with its exit code
+last, with SIGINT, so that it finalises the bag. ``--viz`` also starts ``vm-viz``, the live 3D view
+for Foxglove on ws://127.0.0.1:8765 (``--viz-port``, ``--viz-host``). A node that dies is reported with its exit code
 and last lines. Exit status: 0 if every child ended with 0, 1 if not, 2 on bad input (nothing
 started).
 
@@ -36,12 +37,14 @@ from dataclasses import dataclass, field
 from typing import IO, Optional, Sequence
 
 from vm_control.errors import VmError
-from vm_control.launch_spec import RECORDER_LABEL, apply_sets, load_launch, node_command, record_command
+from vm_control.launch_spec import (RECORDER_LABEL, VIZ_LABEL, VIZ_READY, apply_sets, load_launch, node_command,
+                                    record_command, with_viz)
 from vm_control.proc_cpu import cpu_seconds
 from vm_msgs_py.env import ensure_localhost_discovery, localhost_env
 
 PROG = 'vm-launch'
 RECORDER_STARTUP_S = 2.0       # [s] at most, waiting for the recorder's first output line before the nodes
+READY_TIMEOUT_S = 20.0         # [s] at most, waiting for a node's ready line (run(ready=...)) before the next
 LAST_LINES = 15                # lines of output kept per child for the death report
 _POLL_S = 0.05
 PROGRESS_PERIOD_S = 10.0       # [s] default: how often a running launch says how far it is (and its CPU)
@@ -64,6 +67,8 @@ class Child:
     reported: bool = False
     cpu_s: Optional[float] = None          # [s] user + system CPU at the last reading (while running)
     cpu_read_s: float = 0.0                # monotonic time of that reading
+    ready_text: Optional[str] = None       # a line containing this says the child is ready
+    ready: threading.Event = field(default_factory=threading.Event)
 
     def read_cpu(self) -> Optional[float]:
         """Update cpu_s from /proc while the child runs; the CPU it used since the last reading [s]."""
@@ -135,6 +140,8 @@ class Supervisor:
         for raw in iter(stream.readline, b''):
             text = raw.decode('utf-8', 'replace').rstrip('\r\n')
             child.lines.append(text)
+            if child.ready_text is not None and child.ready_text in text:
+                child.ready.set()
             with self._print_lock:
                 try:
                     print(f'[{child.label}] {text}', file=out, flush=True)
@@ -144,8 +151,8 @@ class Supervisor:
 
     # ---- processes ----
 
-    def spawn(self, label: str, cmd: list[str], required: bool) -> Child:
-        child = Child(label, cmd, required)
+    def spawn(self, label: str, cmd: list[str], required: bool, ready_text: Optional[str] = None) -> Child:
+        child = Child(label, cmd, required, ready_text=ready_text)
         self.children.append(child)
         try:
             child.popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
@@ -224,8 +231,13 @@ class Supervisor:
             self.reap(stopping=True)
 
     def run(self, nodes: Sequence[tuple[str, list[str], bool]], record_cmd: Optional[list[str]],
-            duration_s: Optional[float]) -> int:
-        """Run the launch to its end; return the exit status (0: every child ended with 0)."""
+            duration_s: Optional[float], ready: Optional[dict[str, str]] = None) -> int:
+        """Run the launch to its end; return the exit status (0: every child ended with 0).
+
+        ``ready``: label -> text; the nodes after such a node start once a line of its output
+        contains the text (or it exits, or READY_TIMEOUT_S pass).
+        """
+        ready = ready or {}
         handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
         previous = {s: signal.signal(s, self._on_signal) for s in handled}
         recorder = None
@@ -240,7 +252,9 @@ class Supervisor:
             for label, cmd, required in nodes:
                 if self.stop_reason is not None:
                     break
-                self.spawn(label, cmd, required)
+                child = self.spawn(label, cmd, required, ready.get(label))
+                if label in ready:
+                    self._wait_ready(child)
             start = time.monotonic()
             deadline = None if duration_s is None else start + duration_s
             next_progress = start + self.progress_period_s
@@ -274,6 +288,15 @@ class Supervisor:
                 reader.join(timeout=2.0)
         self.reap(stopping=True)
         return self.summary()
+
+    def _wait_ready(self, child: Child) -> None:
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while (not child.ready.is_set() and child.running() and self.stop_reason is None
+               and time.monotonic() < deadline):
+            time.sleep(_POLL_S)
+        self.reap()
+        if not child.ready.is_set() and child.running():
+            self.log(f'{child.label} did not say it is ready within {READY_TIMEOUT_S:g} s; starting the others')
 
     def _cpu_since_last(self, period_s: float) -> str:
         """'CPU 135 % (a 40 %, b 20 %, ...)' of one core over the last period, busiest first."""
@@ -338,6 +361,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--record-command', default=None, metavar='CMD',
                         help="recorder argv prefix instead of the scenario's (default vm-record), e.g. "
                              "'python fake_recorder.py'")
+    parser.add_argument('--viz', action='store_true',
+                        help='also serve the cell live to Foxglove (vm-viz, node vm_viz; --set vm_viz.rate_hz:=...)')
+    parser.add_argument('--viz-port', type=int, default=8765, metavar='PORT',
+                        help='port of the live view (default 8765; 0: any free one, logged)')
+    parser.add_argument('--viz-host', default='127.0.0.1', metavar='ADDR',
+                        help='address the live view binds (default 127.0.0.1, loopback only)')
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM:=VALUE',
                         help='override a parameter of node NODE (its name, or ns/name); repeatable')
     parser.add_argument('--sigterm-timeout', type=float, default=5.0, metavar='S',
@@ -354,6 +383,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Optional[list[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if not 0 <= args.viz_port <= 65535:
+        parser.error(f'--viz-port must be 0..65535, got {args.viz_port}')
     for name in ('duration', 'sigterm_timeout', 'sigkill_timeout', 'progress'):
         value = getattr(args, name)
         if value is not None and not value > 0.0:
@@ -361,7 +392,10 @@ def main(argv: Optional[list[str]] = None) -> int:
     params_dir = tempfile.mkdtemp(prefix='vm_launch_')
     try:
         try:
-            spec = apply_sets(load_launch(args.scenario), args.set)
+            spec = load_launch(args.scenario)
+            if args.viz:
+                spec = with_viz(spec, args.viz_host, args.viz_port)
+            spec = apply_sets(spec, args.set)
             nodes = [(node.label, node_command(node, params_dir), node.required) for node in spec.nodes]
             record_cmd = None
             if args.record:
@@ -380,7 +414,7 @@ def main(argv: Optional[list[str]] = None) -> int:
             return 0
         ensure_localhost_discovery()
         supervisor = Supervisor(args.sigterm_timeout, args.sigkill_timeout, progress_period_s=args.progress)
-        code = supervisor.run(nodes, record_cmd, args.duration)
+        code = supervisor.run(nodes, record_cmd, args.duration, ready={VIZ_LABEL: VIZ_READY} if args.viz else None)
         recorder = next((c for c in supervisor.children if c.label == RECORDER_LABEL), None)
         if args.record and not args.record_command:
             if recorder is not None and recorder.returncode == 0:

@@ -13,7 +13,9 @@ known (vm_control.task_response):
   it), ``fig7_error.png`` (the task error, arm 1's stiffness and external joint torques);
 * experiment 2 (hold): ``fig9_hold.png`` (z of the task and the flange distance, the velocity
   perturbations applied to arm 2, the external force);
-plus ``metrics.json`` computed from the run: first the grasp error at every recorded joint state
+plus, for a bag of both arms with its scenario, ``scene.mcap`` (the whole run as the live view
+``vm-viz`` shows it, a file Foxglove opens: vm_control.scene_file) and ``scene.png`` (three instants
+of it, drawn from that file: vm_control.scene_figure); plus ``metrics.json`` computed from the run: first the grasp error at every recorded joint state
 (``grasp_metrics``: forward kinematics of the joint states against the mechanism reference), then
 the controller's own errors, sampled at the ticks where it published its state (``*_at_ticks``:
 blind to a stall, when no tick runs).
@@ -441,12 +443,32 @@ def write_all(run: RunData, scenario, out: pathlib.Path) -> list[pathlib.Path]:
     else:
         distance = tool_distance(run, scenario)
         figures = [figure_hold(run, out / 'fig9_hold.png', marks, distance, response)]
-    written = [p for p in figures if p is not None]
+    written = [p for p in figures if p is not None] + _scene(run, scenario, out)
     m = metrics(run, distance, scenario, hold=kind == 'hold')
     m['kind'] = kind
     m['figures'] = [p.name for p in written]
     (out / 'metrics.json').write_text(json.dumps(m, indent=2) + '\n')
     return written + [out / 'metrics.json']
+
+
+def _scene(run: RunData, scenario, out: pathlib.Path) -> list[pathlib.Path]:
+    """scene.mcap (the run as Foxglove's 3D view) and scene.png (drawn from that file), for a run of
+    both arms with a scenario; nothing otherwise."""
+    from vm_control.scene_figure import draw_scene_figure
+    from vm_control.scene_file import SCENE_FILE, write_scene
+    if scenario is None or not all(arm.namespace in run.joints for arm in (scenario.arm1, scenario.arm2)):
+        return []
+    if scenario.mobile_base is not None and run.base_odom is None:
+        return []                                   # where arm 2 stood is unknown (a vm-sim run)
+    path = out / SCENE_FILE
+    write_scene(run, scenario, path, progress=_scene_progress)
+    picture = draw_scene_figure(path, out / 'scene.png')
+    return [path] + ([picture] if picture is not None else [])
+
+
+def _scene_progress(done: int, total: int) -> None:
+    if total >= 5_000:                               # a long run: say how far it is
+        print(f'vm-plot: scene.mcap: frame {done} of {total}', file=sys.stderr, flush=True)
 
 
 def load_run(path: pathlib.Path) -> RunData:

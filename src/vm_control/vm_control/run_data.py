@@ -56,6 +56,7 @@ class RunData:
 
     name: str
     scenario_path: str | None = None              # the scenario the run was made with, if it says
+    start_ns: int = 0                             # [ns since epoch] what the times count from (a bag's start)
     mechanism_reference: Series | None = None     # task coordinates
     mechanism_actual: Series | None = None
     closure_reference: Series | None = None       # base 2 in base 1: x y z qx qy qz qw

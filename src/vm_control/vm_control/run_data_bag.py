@@ -51,7 +51,7 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
             except Exception:          # noqa: BLE001 -- rclpy raises RMWError and others for bad CDR
                 undecodable[m.topic] += 1
         custom = getattr(reader, 'custom_data', {}) or {}
-    run = RunData(name=path.name, scenario_path=custom.get('vm.scenario'))
+    run = RunData(name=path.name, scenario_path=custom.get('vm.scenario'), start_ns=start_ns)
     for topic, n in undecodable.items():
         run.skipped.setdefault(topic, {})['CDR does not decode'] = n
     for topic in list(samples):

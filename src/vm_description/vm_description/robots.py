@@ -37,8 +37,12 @@ class ArmModel:
     ArmModel per thread.
     """
 
-    def __init__(self, model: pin.Model, name: str, source: str = '', flange_frame: str = 'flange') -> None:
-        """Raises: ConfigError if the model has no ``flange_frame``, a joint that is not 1-DOF, or unbounded limits."""
+    def __init__(self, model: pin.Model, name: str, source: str = '', flange_frame: str = 'flange',
+                 urdf: pathlib.Path | None = None) -> None:
+        """``urdf``: the file the model came from, for its visuals (:meth:`visual_model`).
+
+        Raises: ConfigError if the model has no ``flange_frame``, a joint that is not 1-DOF, or unbounded limits.
+        """
         source = source or name
         if not model.existFrame(flange_frame):
             raise ConfigError(f'{source}: no frame {flange_frame!r} (frames: {[f.name for f in model.frames]})')
@@ -52,6 +56,7 @@ class ArmModel:
             raise ConfigError(f'{source}: joints without finite position/velocity/effort limits: {unbounded}')
         self.name = name
         self.model = model
+        self.urdf = urdf
         self.data = model.createData()
         self.nq: int = model.nq
         self.joint_names: list[str] = joint_names
@@ -105,6 +110,10 @@ class ArmModel:
         T_base_flange = pin.updateFramePlacement(self.model, self.data, self._flange_id).homogeneous
         return T_base_flange, pin.getFrameJacobian(self.model, self.data, self._flange_id, _LWA)
 
+    def visual_model(self) -> pin.GeometryModel:
+        """The URDF's <visual> shapes (cylinders, boxes) on this model's joints, for viewers."""
+        return _visuals(self.model, self.urdf, self.name)
+
     def random_q(self, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
         """Uniform sample within the position limits shrunk by ``margin`` [rad] at both ends.
 
@@ -124,8 +133,12 @@ class MobileBaseModel:
     the world. One pin.Data per instance: use one per thread.
     """
 
-    def __init__(self, model: pin.Model, name: str, source: str = '', mount_frame: str = 'arm_mount') -> None:
-        """Raises: ConfigError unless the model is one planar joint at the origin carrying ``mount_frame``."""
+    def __init__(self, model: pin.Model, name: str, source: str = '', mount_frame: str = 'arm_mount',
+                 urdf: pathlib.Path | None = None) -> None:
+        """``urdf``: the file the model came from, for its visuals (:meth:`visual_model`).
+
+        Raises: ConfigError unless the model is one planar joint at the origin carrying ``mount_frame``.
+        """
         source = source or name
         if model.njoints != 2 or model.joints[1].shortname() != 'JointModelPlanar':
             raise ConfigError(f'{source}: expected exactly one planar joint, got {list(model.names)[1:]}')
@@ -139,6 +152,7 @@ class MobileBaseModel:
             raise ConfigError(f'{source}: the planar joint needs finite x, y limits: <limit lower= upper= velocity=>')
         self.name = name
         self.model = model
+        self.urdf = urdf
         self.data = model.createData()
         self.mount_frame = mount_frame
         self._mount_id = model.getFrameId(mount_frame)
@@ -160,6 +174,10 @@ class MobileBaseModel:
         """Inverse of q_from_xytheta: x, y [m], theta [rad] in (-pi, pi]."""
         return float(q[0]), float(q[1]), float(np.arctan2(q[3], q[2]))
 
+    def visual_model(self) -> pin.GeometryModel:
+        """The URDF's <visual> shapes on the planar joint, for viewers."""
+        return _visuals(self.model, self.urdf, self.name)
+
     def mount_pose(self, x: float, y: float, theta: float) -> np.ndarray:
         """(4, 4) pose of the arm mount in the world, T_world_mount, from odometry x, y [m], theta [rad]."""
         q = self.q_from_xytheta(x, y, theta)
@@ -174,7 +192,7 @@ def load_arm(spec: str) -> ArmModel:
     """
     path = _resolve(spec, KNOWN_ARMS, 'arm')
     model, _ = _parse_urdf(path)
-    return ArmModel(model, spec if spec in KNOWN_ARMS else path.stem, source=str(path))
+    return ArmModel(model, spec if spec in KNOWN_ARMS else path.stem, source=str(path), urdf=path)
 
 
 def load_mobile_base(spec: str = 'xr4000') -> MobileBaseModel:
@@ -195,7 +213,7 @@ def load_mobile_base(spec: str = 'xr4000') -> MobileBaseModel:
         q_lower, q_upper, v_max = model.lowerPositionLimit, model.upperPositionLimit, model.velocityLimit
         q_lower[:2], q_upper[:2], v_max[:] = lower, upper, velocity
         model.lowerPositionLimit, model.upperPositionLimit, model.velocityLimit = q_lower, q_upper, v_max
-    return MobileBaseModel(model, spec if spec in KNOWN_BASES else path.stem, source=str(path))
+    return MobileBaseModel(model, spec if spec in KNOWN_BASES else path.stem, source=str(path), urdf=path)
 
 
 def _resolve(spec: str, known: dict[str, str], kind: str) -> pathlib.Path:
@@ -221,6 +239,16 @@ def _parse_urdf(path: pathlib.Path) -> tuple[pin.Model, ET.Element]:
     except (ValueError, RuntimeError) as err:
         raise ConfigError(f'{path}: pinocchio cannot build a model (urdfdom prints details on stderr): {err}') from err
     return model, root
+
+
+def _visuals(model: pin.Model, urdf: pathlib.Path | None, name: str) -> pin.GeometryModel:
+    """Pinocchio's visual GeometryModel of ``urdf`` on ``model``; empty for a model built in code."""
+    if urdf is None:
+        return pin.GeometryModel()
+    try:
+        return pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL)
+    except (ValueError, RuntimeError) as err:
+        raise ConfigError(f'{urdf}: pinocchio cannot read the visuals of {name}: {err}') from err
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
