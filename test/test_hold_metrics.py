@@ -83,7 +83,8 @@ def test_vm_plot_writes_the_hold_into_metrics_and_the_figure(exp2_run, tmp_path)
     assert any(line.startswith('hold (6.') and 'tool distance 275.00 mm' in line for line in plots.summary(m)), \
         plots.summary(m)
     assert (tmp_path / 'fig9_hold.png').read_bytes()[:4] == b'\x89PNG'
-    assert sorted(p.name for p in tmp_path.glob('*.png')) == ['fig9_hold.png']   # experiment 2's figure only
+    # experiment 2's figure only, and the scene of the run
+    assert sorted(p.name for p in tmp_path.glob('*.png')) == ['fig9_hold.png', 'scene.png']
 
 
 def test_a_run_that_ends_during_the_hold_says_the_release_is_not_complete(exp2_run):

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from conftest import CONFIG
 from vm_control import plots
+from vm_control.scene import compose
+from vm_control.scene_figure import pose_matrix, read_scene
+from vm_control.scene_messages import TRANSFORMS_TOPIC
 from vm_control.sim_cli import main as vm_sim
 
 SIM = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
@@ -26,10 +30,19 @@ def test_figures_and_metrics_from_a_sim_run(sim_run, tmp_path):
     for name in ('fig2_base_motion.png', 'fig3_task.png', 'fig4_snapshots.png'):   # the simulation's figures
         data = (out / name).read_bytes()
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000, name
-    assert sorted(p.name for p in out.glob('*.png')) == ['fig2_base_motion.png', 'fig3_task.png', 'fig4_snapshots.png']
+    figures = ['fig2_base_motion.png', 'fig3_task.png', 'fig4_snapshots.png']
+    assert sorted(p.name for p in out.glob('*.png')) == figures + ['scene.png']
     m = json.loads((out / 'metrics.json').read_text())
-    assert m['kind'] == 'simulation' and m['figures'] == ['fig2_base_motion.png', 'fig3_task.png', 'fig4_snapshots.png']
-    assert plots.summary(m)[0] == 'figures (simulation run): fig2_base_motion.png, fig3_task.png, fig4_snapshots.png'
+    assert m['kind'] == 'simulation' and m['figures'] == figures + ['scene.mcap', 'scene.png']
+    assert plots.summary(m)[0] == 'figures (simulation run): ' + ', '.join(figures + ['scene.mcap', 'scene.png'])
+    # the scene of the ideal simulation: arm 2 on the scenario's base motion holds the commanded grasp T0
+    scene = read_scene(out / 'scene.mcap')[TRANSFORMS_TOPIC]
+    assert len(scene) == pytest.approx(30 * 3.0, abs=2)                # 3 s of vm-sim at 30 frames a second
+    worst = 0.0
+    for _, msg in scene[30:]:                                         # after the first second (the fade-in)
+        poses = compose({t.child_frame_id: (t.parent_frame_id, pose_matrix(t)) for t in msg.transforms})
+        worst = max(worst, float(np.linalg.norm(poses['T0'][:3, 3] - poses['arm2/flange'][:3, 3])))
+    assert worst < 1e-4, worst
     sim_m = json.loads((sim_run / 'metrics.json').read_text())
     # the plot metrics are recomputed from the trajectories alone and agree with vm-sim's (its every step a tick)
     assert m['task_rms_at_ticks_m'] == pytest.approx(sim_m['task_rms_m'], rel=1e-3)

@@ -13,7 +13,7 @@ known (vm_control.task_response):
   it), ``fig7_error.png`` (the task error, arm 1's stiffness and external joint torques);
 * experiment 2 (hold): ``fig9_hold.png`` (z of the task and the flange distance, the velocity
   perturbations applied to arm 2, the external force);
-plus, for a bag of both arms with its scenario, ``scene.mcap`` (the whole run as the live view
+plus, for a run of both arms with its scenario, ``scene.mcap`` (the whole run as the live view
 ``vm-viz`` shows it, a file Foxglove opens: vm_control.scene_file) and ``scene.png`` (three instants
 of it, drawn from that file: vm_control.scene_figure); plus ``metrics.json`` computed from the run: first the grasp error at every recorded joint state
 (``grasp_metrics``: forward kinematics of the joint states against the mechanism reference), then
@@ -458,8 +458,8 @@ def _scene(run: RunData, scenario, out: pathlib.Path) -> list[pathlib.Path]:
     from vm_control.scene_file import SCENE_FILE, write_scene
     if scenario is None or not all(arm.namespace in run.joints for arm in (scenario.arm1, scenario.arm2)):
         return []
-    if scenario.mobile_base is not None and run.base_odom is None:
-        return []                                   # where arm 2 stood is unknown (a vm-sim run)
+    if scenario.mobile_base is not None and run.base_odom is None and not run.simulated:
+        return []                                   # a bag without odometry: where arm 2 stood is unknown
     path = out / SCENE_FILE
     write_scene(run, scenario, path, progress=_scene_progress)
     picture = draw_scene_figure(path, out / 'scene.png')

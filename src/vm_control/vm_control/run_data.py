@@ -57,6 +57,7 @@ class RunData:
     name: str
     scenario_path: str | None = None              # the scenario the run was made with, if it says
     start_ns: int = 0                             # [ns since epoch] what the times count from (a bag's start)
+    simulated: bool = False                       # a vm-sim run: ideal tracking, times from the trajectory's start
     mechanism_reference: Series | None = None     # task coordinates
     mechanism_actual: Series | None = None
     closure_reference: Series | None = None       # base 2 in base 1: x y z qx qy qz qw
@@ -94,7 +95,7 @@ class RunData:
             return rows[:, [col[n] for n in names]], [n[len(prefix):] for n in names]
 
         ref, names = pick('x0_ref_')
-        run = cls(name=directory.name)
+        run = cls(name=directory.name, simulated=True)
         run.mechanism_reference = Series(t, ref, names)
         run.mechanism_actual = Series(t, rows[:, [col[f'x0_{n}'] for n in names]], names)
         for arm in ('1', '2'):

@@ -4,7 +4,8 @@
 (:mod:`vm_control.scene`, :mod:`vm_control.scene_messages`) from the bag alone: one frame every
 1/rate of arm 1's joint-state stamps, each with the newest state of arm 2, the odometry, the
 mechanism reference and the controller's errors at that time. The bag itself is not touched (it
-stays CDR, readable by ``ros2 bag``).
+stays CDR, readable by ``ros2 bag``). A ``vm-sim`` run is drawn the same way, its base where the
+scenario's motion puts it and its times from the trajectory's start (1970 in a viewer's clock).
 """
 
 from __future__ import annotations
@@ -52,6 +53,9 @@ def cell_states(run: RunData, scenario: Scenario, rate_hz: float = SCENE_RATE_HZ
         if odom is not None:
             state.base_xytheta = tuple(float(v) for v in run.base_odom.values[odom])
             state.base_stamp_ns = to_ns(_stamps(run.base_odom)[odom])
+        elif run.simulated and scenario.mobile_base is not None:     # vm-sim's base is the scenario's motion
+            pose, _ = scenario.mobile_base.motion.sample(float(t), scenario.mobile_base.start)
+            state.base_xytheta, state.base_stamp_ns = tuple(float(v) for v in pose), state.stamp1_ns
         ref = _newest(run.mechanism_reference, t)
         if ref is not None and scenario.virtual_robot.mechanism.task == 'joints':
             state.q0_reference = run.mechanism_reference.values[ref]
