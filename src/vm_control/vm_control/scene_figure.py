@@ -96,13 +96,16 @@ def _draw_entity(ax, entity: Any, T_world_frame: np.ndarray) -> list[np.ndarray]
 
 
 def draw_scene_figure(scene_path: pathlib.Path, out: pathlib.Path, instants: int = 3) -> pathlib.Path | None:
-    """Render ``instants`` moments of the file (first, last, evenly between) to ``out``; None if it holds no frames."""
+    """Render ``instants`` moments of the file to ``out`` (the first and last frame that show every entity
+    of the run, and evenly between); None if it holds no frames."""
     scene = read_scene(scene_path)
     transforms, entities = scene[TRANSFORMS_TOPIC], scene[ENTITIES_TOPIC]
     if not transforms or not entities:
         return None
     times = [t for t, _ in entities]
-    chosen = sorted({int(round(k)) for k in np.linspace(0, len(entities) - 1, instants)})
+    complete = max(len(u.entities) for _, u in entities)      # instants that show everything the run has
+    full = [k for k, (_, u) in enumerate(entities) if len(u.entities) == complete]
+    chosen = sorted({full[int(round(k))] for k in np.linspace(0, len(full) - 1, instants)})
     fig = plt.figure(figsize=(4.2 * len(chosen), 4.6))
     start = times[0]
     transform_times = [t for t, _ in transforms]
