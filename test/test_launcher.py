@@ -453,6 +453,10 @@ def test_viz_adds_the_live_view_first_with_the_scenario_host_and_port(capsys):
     params = yaml.safe_load(pathlib.Path(params_file).read_text())['/**']['ros__parameters']
     assert params == {'scenario_file': str(scenario.resolve()), 'host': '127.0.0.1', 'port': 9123, 'rate_hz': 20.0}
     assert [line.split(': ')[0] for line in lines[1:]][-1] == 'fri_mock'   # the scenario's nodes as they were
+    assert launcher.main([str(scenario), '--viz', '--dry-run']) == 0          # the defaults: loopback, 8765
+    cmd = next(line for line in capsys.readouterr().out.splitlines() if line.startswith('vm_viz: '))
+    params = yaml.safe_load(pathlib.Path(cmd.split('--params-file ')[-1].split()[0]).read_text())['/**']['ros__parameters']
+    assert (params['host'], params['port']) == ('127.0.0.1', 8765)
 
 
 def test_without_viz_there_is_no_view_and_a_bad_port_is_refused(capsys):
