@@ -55,8 +55,9 @@ _VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Rel
 class VizNode(Node):
     """Takes the cell's newest state at ``rate_hz`` and logs it as a scene to its Foxglove server."""
 
-    def __init__(self) -> None:
-        super().__init__('vm_viz')
+    def __init__(self, **node_kwargs) -> None:
+        """``node_kwargs``: rclpy Node's (context, parameter_overrides, ...), for a node built in a test."""
+        super().__init__('vm_viz', **node_kwargs)
         path = self.declare_parameter('scenario_file', Parameter.Type.STRING).value
         if not path:
             raise ConfigError('parameter scenario_file: required (path of a config/scenarios/*.yaml file)')
