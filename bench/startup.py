@@ -2,8 +2,8 @@
 after that (a safety stop at start-up), with the suite's Fast DDS profile and with Fast DDS's defaults.
 
 Each round runs ``vm-launch`` of the paper's simulation for ``--seconds`` (12 by default) with
-recording, once with vm_msgs_py's ``fastdds_profiles.xml`` (participants announced every 0.25 s) and
-once with an empty profile (Fast DDS's 3 s), interleaved. From the launch output: the KRC mock's
+recording, once with vm_msgs_py's ``fastdds_profiles.xml`` (a participant announced every 0.1 s for
+its first 4 s) and once with an empty profile (Fast DDS's: 5 at 0.1 s, then every 3 s), interleaved. From the launch output: the KRC mock's
 start and the controller's first motion; from the bag: every silence of more than 80 ms in the
 arms' joint states or the odometry (receive times), placed against the mock's start. Printed per
 run, then per variant: the first motion's delay, the stalls that came after it, the safety stops.
@@ -71,7 +71,7 @@ def main() -> int:
     empty = base / 'fastdds_defaults.xml'
     empty.write_text(EMPTY_PROFILE)
     from vm_msgs_py.env import PROFILES_FILE
-    variants = {'suite profile (0.25 s)': PROFILES_FILE, 'Fast DDS defaults (3 s)': str(empty)}
+    variants = {'suite profile': PROFILES_FILE, 'Fast DDS defaults': str(empty)}
     results: dict[str, list[dict]] = {name: [] for name in variants}
     for k in range(args.rounds):
         for v, (name, profile) in enumerate(variants.items()):

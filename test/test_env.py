@@ -119,7 +119,8 @@ def test_the_suites_profile_changes_discovery_timing_only():
     (participant,) = root.findall('p:participant', ns)
     assert participant.get('is_default_profile') == 'true'
     leaves = {el.tag.split('}')[1] for el in participant.iter() if len(el) == 0}
-    assert leaves == {'sec', 'nanosec'}, leaves
-    (lease,) = participant.findall('.//p:leaseAnnouncement', ns)
-    assert float(lease.find('p:sec', ns).text) + 1e-9 * float(lease.find('p:nanosec', ns).text) == 0.25
+    assert leaves == {'count', 'sec', 'nanosec'}, leaves
+    (initial,) = participant.findall('.//p:discovery_config/p:initialAnnouncements', ns)
+    period = float(initial.find('p:period/p:sec', ns).text) + 1e-9 * float(initial.find('p:period/p:nanosec', ns).text)
+    assert int(initial.find('p:count', ns).text) * period == pytest.approx(4.0)   # the start-up of a launch
     assert not root.findall('.//p:transport_descriptors', ns) and not root.findall('.//p:initialPeersList', ns)

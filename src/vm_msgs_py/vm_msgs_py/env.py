@@ -7,8 +7,9 @@ several machines sets ``SUBNET`` (or ``ROS_STATIC_PEERS``) explicitly, and that 
 left alone.
 
 It also points Fast DDS at the suite's participant profile (``fastdds_profiles.xml`` beside this
-module: discovery announcements every 0.25 s instead of 3 s, so every reader matches while the
-nodes start, not seconds later while the arms move) unless FASTRTPS_DEFAULT_PROFILES_FILE is set.
+module: a participant announces itself every 0.1 s for its first 4 s, so every reader of a launch
+matches while the nodes start, not up to 3 s later while the arms move) unless
+FASTRTPS_DEFAULT_PROFILES_FILE is set.
 """
 
 from __future__ import annotations
