@@ -246,7 +246,8 @@ def test_late_abrupt_stalled_and_garbage_viewers_change_nothing(run, recorded, j
         assert fri['answers'] == fri['measurements'] > 0 and fri['command_drops'] == 0, (arm, fri)
     for arm, streams in metrics['losses'].items():
         for stream, loss in streams.items():
-            assert loss['lost'] == 0 and loss['in_bag'] == loss['published'] > 0, (arm, stream, loss)
+            # the publishers' counts come from their last status or error row, which the last messages may follow
+            assert loss['lost'] == 0 and loss['in_bag'] >= loss['published'] > 0, (arm, stream, loss)
     viz_lines = [line for line in output.splitlines() if '[vm_viz]' in line]
     assert any('0 inputs not drawn' in line for line in viz_lines), viz_lines[-5:]
     assert 'vm_viz: pid' in output and 'Traceback' not in '\n'.join(viz_lines)
