@@ -9,9 +9,6 @@ import random
 # Network discipline: traffic stays on loopback; parallel runs do not cross-talk.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
-# the suite's Fast DDS profile (vm_msgs_py.env) for the nodes this process builds, as every node's main() sets it
-from vm_msgs_py.env import PROFILES_FILE, PROFILES_VAR  # noqa: E402  (no rclpy: only the environment)
-os.environ.setdefault(PROFILES_VAR, PROFILES_FILE)
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config'

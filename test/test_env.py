@@ -91,7 +91,7 @@ def test_rclpy_style_logger_with_warn_only(monkeypatch):
 def test_custom_environ_mapping_leaves_os_environ_untouched():
     mapping: dict[str, str] = {}
     assert env.ensure_localhost_discovery(environ=mapping) == 'LOCALHOST'
-    assert mapping == {VAR: 'LOCALHOST', env.PROFILES_VAR: env.PROFILES_FILE}
+    assert mapping == {VAR: 'LOCALHOST'}
     assert VAR not in os.environ
 
 
@@ -100,27 +100,4 @@ def test_localhost_env_for_children(monkeypatch):
     assert child[VAR] == 'LOCALHOST' and child['ROS_DOMAIN_ID'] == '57'
     assert VAR not in os.environ
     assert env.localhost_env({VAR: 'SUBNET'})[VAR] == 'SUBNET'
-    assert env.localhost_env({'PATH': '/bin'}) == {'PATH': '/bin', VAR: 'LOCALHOST', env.PROFILES_VAR: env.PROFILES_FILE}
-
-
-def test_a_users_fast_dds_profile_is_kept():
-    mapping = {env.PROFILES_VAR: '/etc/my_profiles.xml'}
-    env.ensure_localhost_discovery(environ=mapping)
-    assert mapping[env.PROFILES_VAR] == '/etc/my_profiles.xml'
-    assert env.localhost_env(mapping)[env.PROFILES_VAR] == '/etc/my_profiles.xml'
-
-
-def test_the_suites_profile_changes_discovery_timing_only():
-    """Transports, peers and the discovery range stay rmw_fastrtps's (ROS_AUTOMATIC_DISCOVERY_RANGE):
-    the profile may not name any of them."""
-    import xml.etree.ElementTree as ET
-    ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
-    root = ET.parse(env.PROFILES_FILE).getroot()
-    (participant,) = root.findall('p:participant', ns)
-    assert participant.get('is_default_profile') == 'true'
-    leaves = {el.tag.split('}')[1] for el in participant.iter() if len(el) == 0}
-    assert leaves == {'count', 'sec', 'nanosec'}, leaves
-    (initial,) = participant.findall('.//p:discovery_config/p:initialAnnouncements', ns)
-    period = float(initial.find('p:period/p:sec', ns).text) + 1e-9 * float(initial.find('p:period/p:nanosec', ns).text)
-    assert int(initial.find('p:count', ns).text) * period == pytest.approx(4.0)   # the start-up of a launch
-    assert not root.findall('.//p:transport_descriptors', ns) and not root.findall('.//p:initialPeersList', ns)
+    assert env.localhost_env({'PATH': '/bin'}) == {'PATH': '/bin', VAR: 'LOCALHOST'}

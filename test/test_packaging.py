@@ -138,14 +138,3 @@ def test_every_module_imports_with_the_forbidden_packages_blocked(package, block
     result = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert int(result.stdout.split()[-1]) == len(_modules(package)) > 3
-
-
-def test_the_fast_dds_profile_installs_with_vm_msgs_py(colcon_install):
-    """vm_msgs_py.env points every process at it: it must be where the installed module looks."""
-    env = _installed_env(colcon_install)
-    env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
-    code = ('import os, vm_msgs_py.env as e; e.ensure_localhost_discovery(); '
-            'print(os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"]); print(os.path.isfile(e.PROFILES_FILE))')
-    done = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True, timeout=60)
-    path, exists = done.stdout.split()
-    assert exists == 'True' and str(colcon_install) in path, done.stdout + done.stderr

@@ -5,23 +5,15 @@ multicasts discovery on every interface by default; with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` it sends nothing off loopback. A user spanning
 several machines sets ``SUBNET`` (or ``ROS_STATIC_PEERS``) explicitly, and that choice is
 left alone.
-
-It also points Fast DDS at the suite's participant profile (``fastdds_profiles.xml`` beside this
-module: a participant announces itself every 0.1 s for its first 4 s, so every reader of a launch
-matches while the nodes start, not up to 3 s later while the arms move) unless
-FASTRTPS_DEFAULT_PROFILES_FILE is set.
 """
 
 from __future__ import annotations
 
 import os
-import pathlib
 import sys
 from typing import Any, Mapping, MutableMapping, Optional
 
 DISCOVERY_RANGE_VAR = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
-PROFILES_VAR = 'FASTRTPS_DEFAULT_PROFILES_FILE'
-PROFILES_FILE = str(pathlib.Path(__file__).with_name('fastdds_profiles.xml'))
 LOCALHOST = 'LOCALHOST'
 # The values rcl understands (rcl/src/rcl/discovery_options.c).
 KNOWN_RANGES = ('OFF', 'LOCALHOST', 'SUBNET', 'SYSTEM_DEFAULT')
@@ -31,8 +23,7 @@ _announced = False
 
 def ensure_localhost_discovery(logger: Optional[Any] = None,
                                environ: Optional[MutableMapping[str, str]] = None) -> str:
-    """Set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST when unset or empty (and the suite's Fast DDS
-    profile, see the module); return the discovery range in force.
+    """Set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST when unset or empty; return the value in force.
 
     An explicit value is kept (a multi-host user sets SUBNET); an unknown one is kept too but
     warned about, since rcl would not apply it as the user meant. The first time this process
@@ -45,8 +36,6 @@ def ensure_localhost_discovery(logger: Optional[Any] = None,
     """
     global _announced
     env = os.environ if environ is None else environ
-    if not env.get(PROFILES_VAR, '').strip():
-        env[PROFILES_VAR] = PROFILES_FILE
     value = env.get(DISCOVERY_RANGE_VAR, '').strip()
     if not value:
         env[DISCOVERY_RANGE_VAR] = LOCALHOST
@@ -62,8 +51,7 @@ def ensure_localhost_discovery(logger: Optional[Any] = None,
 
 
 def localhost_env(base: Optional[Mapping[str, str]] = None, **extra: str) -> dict[str, str]:
-    """A copy of ``base`` (default ``os.environ``) with loopback discovery (and the suite's Fast DDS
-    profile) ensured, for children.
+    """A copy of ``base`` (default ``os.environ``) with loopback discovery ensured, for children.
 
     Keyword arguments are added last (e.g. ``ROS_DOMAIN_ID='57'``). Nothing is announced: the
     parent has already decided.
@@ -71,8 +59,6 @@ def localhost_env(base: Optional[Mapping[str, str]] = None, **extra: str) -> dic
     env = dict(os.environ if base is None else base)
     if not env.get(DISCOVERY_RANGE_VAR, '').strip():
         env[DISCOVERY_RANGE_VAR] = LOCALHOST
-    if not env.get(PROFILES_VAR, '').strip():
-        env[PROFILES_VAR] = PROFILES_FILE
     env.update(extra)
     return env
 
