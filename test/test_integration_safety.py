@@ -210,19 +210,38 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
     spin_nodes(injector, executor='events')
     wait_for(lambda: pub.get_subscription_count() >= 2, 20.0,      # the probe's and the controller's
              description='the controller to match the injector')
+    _, q = probe.series('joints', 'arm1')
+    bad = q[-1].copy()
+    bad[2] = math.nan
+    names = ['a1', 'a2', 'e1', 'a3', 'a4', 'a5', 'a6']
+
+    def publish_nan() -> None:
+        pub.publish(arrays_to_joint_state(names, bad, stamp_ns=injector.get_clock().now().nanoseconds,
+                                          check_finite=False))
+
+    # The injector's writer matching the controller's reader does not mean the reader has matched the
+    # writer yet (Fast DDS matches each side when it hears of the other: CI saw the first NaN state taken
+    # 1.9 s after the writer had matched). So first one NaN state, repeated until the controller counts
+    # it: from then on it hears the injector, and the burst's timing is the controller's, not discovery's.
+    rejected_at_match = probe.errors[-1][1][REJECTED]
+
+    def heard() -> bool:
+        if probe.errors[-1][1][REJECTED] > rejected_at_match:
+            return True
+        publish_nan()
+        return False
+
+    wait_for(heard, 20.0, interval_s=0.05, description='the controller to hear the injector (a NaN state counted)')
+    wait_for(lambda: under_way(probe), 20.0, description='arm 2 under way again after the NaN state')
+    time.sleep(RESUME_RAMP_S + 0.5)
     _, rows = probe.series('errors')
     rejected_before, stops_before = rows[-1, REJECTED], rows[-1, STOPS]
     _, dq_before = probe.series('commands', 'arm2', since=time.monotonic() - 1.0)
     speed_before = float(np.percentile(np.abs(dq_before).max(axis=1), 90))   # [rad/s] (fade-ins after stops)
     peak_before = float(np.abs(dq_before).max())
-    _, q = probe.series('joints', 'arm1')
-    bad = q[-1].copy()
-    bad[2] = math.nan
-    names = ['a1', 'a2', 'e1', 'a3', 'a4', 'a5', 'a6']
     t_first = time.monotonic()
     for _ in range(NAN_STATES):                            # ~0.3 s of NaN states among the bridge's good ones
-        pub.publish(arrays_to_joint_state(names, bad, stamp_ns=injector.get_clock().now().nanoseconds,
-                                          check_finite=False))
+        publish_nan()
         time.sleep(0.005)
     t_last = time.monotonic()
     wait_for(lambda: probe.moving('arm2', 0.3 * speed_before), 20.0, description='commands to come back')
