@@ -121,6 +121,22 @@ def test_tracks_the_task_and_keeps_the_chain_closed(rig_factory):
     assert np.percentile(closure_rad, 95) < 1e-2, errors[-1]
 
 
+def test_the_arms_first_move_once_discovery_has_settled(rig_factory):
+    """Both arms report from the start, yet nothing moves until discovery_settle_s after the controller
+    was created (every DDS match of a launch is made by then), and then the commands fade in."""
+    created = time.monotonic()
+    rig = rig_factory(EXP1, discovery_settle_s=1.5)
+    rig.wait(lambda: moving(rig.arms['arm1']) and moving(rig.arms['arm2']), 20.0, 'both arms to be commanded')
+    for arm in rig.arms.values():
+        with arm.lock:
+            t = np.array([t for t, _ in arm.commands])
+            dq = np.array([c for _, c in arm.commands])
+        first = int(np.flatnonzero(np.abs(dq).max(axis=1) > 0.0)[0])
+        assert first > 100, 'held commands before the first motion: the arms reported all along'
+        assert t[first] >= created + 1.5, f'moved {t[first] - created:.3f} s after the controller was created'
+        assert np.all(dq[:first] == 0.0)
+
+
 def test_tracks_with_the_base_driving_its_circle(rig_factory):
     rig = rig_factory(SIM)
     errors = settled_rows(rig)
@@ -256,6 +272,7 @@ def test_no_command_moves_before_both_arms_report(rig_factory):
     ({'stale_cycles': 0}, 'stale_cycles'),
     ({'realtime_priority': 100}, 'realtime_priority'),
     ({'closure_ramp_s': -0.1}, 'closure_ramp_s'),
+    ({'discovery_settle_s': -1.0}, 'discovery_settle_s'),
 ])
 def test_bad_parameters_are_refused_naming_them(params, match):
     context = rclpy.Context()

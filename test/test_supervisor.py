@@ -36,6 +36,19 @@ def test_nothing_runs_before_both_arms_report_in_command_mode():
     assert d.run and d.changed and d.scale == 0.0
 
 
+def test_the_first_run_waits_for_discovery_to_settle_and_a_resume_does_not():
+    sup = make(not_before_s=4.0)
+    feed(sup, 3.998)
+    d = sup.tick(3.998)
+    assert not d.run and 'DDS discovery settling' in d.reason
+    feed(sup, 4.0)
+    assert sup.tick(4.0).run
+    sup.rejected('arm1', 'NaN')
+    assert not sup.tick(4.002).run
+    feed(sup, 4.004)
+    assert sup.tick(4.004).run     # not_before_s is behind us: only the sources decide
+
+
 def test_unknown_command_mode_is_not_command_mode():
     sup = make()
     sup.arrived('arm1', 0.0)

@@ -13,7 +13,9 @@ by what it commanded: a gap shorter than ``loss_after_s`` is bridged (SafetySupe
 vm_msgs_py.serialized) and, every ``state_divider`` ticks, its own state (mechanism
 reference/actual, closure reference/actual, errors). The scenario file gives robots, grasps,
 mechanism, trajectory and controller settings; parameters override the controller settings.
-The ``SafetySupervisor`` decides when commands may move the arms; while it holds them and arm 2
+The ``SafetySupervisor`` decides when commands may move the arms (the first time no sooner than
+``discovery_settle_s`` after the node started: by then every DDS endpoint of a launch has matched, and
+the stall a late match causes comes before the arms move); while it holds them and arm 2
 rides on a base, the controller also holds the base (a zero ``/base/cmd_vel``, at every hold that
 starts and every ``state_divider`` ticks after). An arm its bridge reports pushed and compliant
 (fri_status ``pushed``, ``compliant``, ``commanded_position``: experiment 1) is run on what was
@@ -66,7 +68,8 @@ class ControllerNode(Node):
         self.controller = s.controller
         self.period_s = 1.0 / s.rate_hz
         self.supervisor = SafetySupervisor(self.period_s, s.stale_cycles, s.resume_ramp_s, s.require_command_mode,
-                                           closure_ramp_s=s.closure_ramp_s, loss_after_s=s.loss_after_s)
+                                           closure_ramp_s=s.closure_ramp_s, loss_after_s=s.loss_after_s,
+                                           not_before_s=time.monotonic() + s.discovery_settle_s)
         self.q = {}                   # the newest measured state of each arm [rad]
         self.q_pred = {}              # ... advanced by the commands sent since it arrived [rad]
         self.q_stamp_s = {'arm1': 0.0, 'arm2': 0.0}   # header stamp of each newest measured state [s]

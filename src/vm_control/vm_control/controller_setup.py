@@ -21,6 +21,11 @@ from vm_control.ik import DampingSettings
 from vm_control.scenario import Scenario, load_scenario
 from vm_msgs_py.params import declare
 
+# [s] Fast DDS announces a participant 5 times at 0.1 s, then every 3 s, and a participant hears of the
+# ones created before it only at their next announcement: a launch's endpoints have all matched about
+# 3 s after its last process started, and a match stalls its writer's stream for ~0.34 s.
+DISCOVERY_SETTLE_S = 4.0
+
 
 @dataclass
 class ControllerSetup:
@@ -36,6 +41,7 @@ class ControllerSetup:
     use_odometry: bool
     odom_timeout_s: float
     state_divider: int
+    discovery_settle_s: float      # [s] after the node's start, no motion before every DDS match is made
     realtime_priority: int         # SCHED_FIFO priority of the tick thread (0: normal scheduling)
     base1_frame: str
     task_names: list[str]
@@ -117,6 +123,8 @@ def declare_and_build(node: Node) -> ControllerSetup:
         'closure_ramp_s': (param('closure_ramp_s', 0.05), lambda v: 0.0 <= v <= 10.0, '0 to 10 [s]'),
         'odom_timeout_s': (param('odom_timeout_s', 0.1), lambda v: 0.0 < v <= 5.0, '> 0 and <= 5 [s]'),
         'state_divider': (param('state_divider', 10), lambda v: v >= 1, 'an integer >= 1 [ticks]'),
+        'discovery_settle_s': (param('discovery_settle_s', DISCOVERY_SETTLE_S), lambda v: 0.0 <= v <= 60.0,
+                               '0 to 60 [s]'),
         'realtime_priority': (param('realtime_priority', 0), lambda v: 0 <= v <= 99,
                               'an integer 0..99 (SCHED_FIFO priority; 0: normal scheduling)'),
     }
@@ -133,6 +141,7 @@ def declare_and_build(node: Node) -> ControllerSetup:
         resume_ramp_s=checks['resume_ramp_s'][0], closure_ramp_s=checks['closure_ramp_s'][0],
         require_command_mode=param('require_command_mode', True),
         use_odometry=use_odometry, odom_timeout_s=checks['odom_timeout_s'][0],
-        state_divider=checks['state_divider'][0], realtime_priority=checks['realtime_priority'][0],
+        state_divider=checks['state_divider'][0], discovery_settle_s=checks['discovery_settle_s'][0],
+        realtime_priority=checks['realtime_priority'][0],
         base1_frame=param('base1_frame', f'{sc.arm1.namespace}_base'),
         task_names=sc.task_names)

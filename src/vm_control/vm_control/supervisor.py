@@ -17,6 +17,10 @@ one follows before it. When everything is back, the task fades in over ``resume_
 closure (a moving base did not wait) over the shorter ``closure_ramp_s``, each with a quintic ramp
 that advances at most one period per tick, so the arms never see a velocity step (not even when
 the controller's ticks come late: a stall slows the fade-in, it does not skip it).
+
+The first run also waits for ``not_before_s``: the node sets it a discovery period after its start,
+so that every DDS endpoint of the cell has matched before the arms move (a late match stalls a
+writer's stream for a third of a second, which would be a safety stop once the arms move).
 """
 
 from __future__ import annotations
@@ -68,6 +72,7 @@ class SafetySupervisor:
     require_command_mode: bool = True
     closure_ramp_s: float = 0.05
     loss_after_s: float = 0.05
+    not_before_s: float = float('-inf')   # [s] no first run before this time (DDS discovery settling)
     sources: dict[str, SourceState] = field(default_factory=dict)
     stops: int = 0
     bridged_ticks: int = 0        # ticks run on a predicted state
@@ -128,6 +133,8 @@ class SafetySupervisor:
         return 1.0 if ramp_s <= 0.0 else quintic(self._ramp_s / ramp_s)[0]
 
     def _why_not(self, now_s: float) -> str:
+        if now_s < self.not_before_s:
+            return f'DDS discovery settling ({self.not_before_s - now_s:.1f} s more)'
         for src in self.sources.values():
             if src.invalid:
                 return f'{src.name}: {src.invalid}'
