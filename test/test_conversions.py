@@ -237,6 +237,23 @@ def test_quaternion_matches_pinocchio_and_round_trips(v):
     np.testing.assert_allclose(cv.quaternion_to_rotation(*q), R, atol=1e-12)
 
 
+@settings(max_examples=200)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
+    lambda v: sum(x * x for x in v) > 1e-3))
+def test_quaternion_yaw_is_the_heading_of_its_rotation(v):
+    x, y, z, w = v
+    R = cv.quaternion_to_rotation(x, y, z, w)
+    yaw = cv.quaternion_yaw(Quaternion(x=x, y=y, z=z, w=w))
+    assert math.isclose(yaw, math.atan2(R[1, 0], R[0, 0]), abs_tol=1e-9) or abs(R[0, 0]) + abs(R[1, 0]) < 1e-9
+
+
+def test_quaternion_yaw_of_planar_turns_and_nan():
+    for angle in np.linspace(-math.pi + 1e-9, math.pi - 1e-9, 13):
+        q = Quaternion(x=0.0, y=0.0, z=3.0 * math.sin(angle / 2), w=3.0 * math.cos(angle / 2))   # not unit
+        assert math.isclose(cv.quaternion_yaw(q), angle, abs_tol=1e-12)
+    assert math.isnan(cv.quaternion_yaw(Quaternion(x=0.0, y=0.0, z=math.nan, w=1.0)))
+
+
 def test_rotation_to_quaternion_near_half_turns():
     for axis in np.eye(3):
         R = pin.exp3(axis * (math.pi - 1e-9))

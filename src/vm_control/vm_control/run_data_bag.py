@@ -17,7 +17,7 @@ from rclpy.serialization import deserialize_message
 
 from vm_control.bag.reader import BagReader
 from vm_control.run_data import RunData, Series
-from vm_msgs_py.conversions import status_numbers
+from vm_msgs_py.conversions import quaternion_yaw, status_numbers
 from vm_msgs_py.topics import msg_class, topic_name
 
 _ARM_TOPIC = re.compile(r'^/([^/]+)/joint_states$')
@@ -26,10 +26,6 @@ _ARM_TOPIC = re.compile(r'^/([^/]+)/joint_states$')
 def _pose7(p) -> list[float]:
     return [p.position.x, p.position.y, p.position.z,
             p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]
-
-
-def _yaw(q) -> float:
-    return float(np.arctan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)))
 
 
 def run_from_bag(path: str | pathlib.Path) -> RunData:
@@ -90,7 +86,7 @@ def run_from_bag(path: str | pathlib.Path) -> RunData:
     odom = topic_name('base_odom')
     if samples.get(odom):
         run.base_odom = Series(times(odom), np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
-                                                       _yaw(m.pose.pose.orientation)] for _, m in samples[odom]]),
+                                                       quaternion_yaw(m.pose.pose.orientation)] for _, m in samples[odom]]),
                                ['x', 'y', 'theta'], stamps(odom))
     for topic in sorted(samples):
         match = _ARM_TOPIC.match(topic)

@@ -37,7 +37,7 @@ from vm_control.scenario import Scenario, load_scenario
 from vm_control.scene import CellScene, CellState
 from vm_control.scene_file import SCENE_RATE_HZ
 from vm_control.scene_messages import SceneChannels
-from vm_msgs_py.conversions import joint_state_to_arrays, odometry_to_matrix_twist, stamp_to_ns
+from vm_msgs_py.conversions import joint_state_to_arrays, odometry_to_matrix_twist, quaternion_yaw, stamp_to_ns
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.params import declare
@@ -135,8 +135,8 @@ class VizNode(Node):
         if self.odom is not None:
             for taken in _drain(self.odom):
                 try:
-                    T, _ = odometry_to_matrix_twist(taken.msg)
-                    xytheta = (float(T[0, 3]), float(T[1, 3]), float(np.arctan2(T[1, 0], T[0, 0])))
+                    T, _ = odometry_to_matrix_twist(taken.msg)     # checked: finite, a rotation
+                    xytheta = (float(T[0, 3]), float(T[1, 3]), quaternion_yaw(taken.msg.pose.pose.orientation))
                     self.newest['odom'] = (xytheta, stamp_to_ns(taken.msg.header.stamp))
                 except (VmMsgsError, ValueError) as exc:
                     self._reject(f'{self.odom.topic}: {exc}')

@@ -227,6 +227,14 @@ def quaternion_to_rotation(x: float, y: float, z: float, w: float,
                      [xz - wy, yz + wx, 1.0 - xx - yy]])
 
 
+def quaternion_yaw(q: Quaternion) -> float:
+    """Heading [rad] of geometry_msgs/Quaternion ``q`` about z: atan2(R[1,0], R[0,0]) of its rotation,
+    the angle of a planar base. Any non-zero norm (the scale cancels); NaN in, NaN out: for reading
+    recorded odometry as it was, checks are the caller's (odometry_to_matrix_twist raises)."""
+    x, y, z, w = q.x, q.y, q.z, q.w
+    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+
+
 def rotation_to_quaternion(R: Any) -> tuple[float, float, float, float]:
     """(x, y, z, w) of a rotation matrix (3x3, or 4x4 whose block it reads), unit norm, w >= 0.
 
