@@ -43,7 +43,7 @@ pytestmark = pytest.mark.slow
 
 SCENARIO = SCENARIOS['sim_lwr_pa10_mobile']
 DURATION_S = 16.0
-MISBEHAVE_AFTER_S = 7.0    # [s] after the view is up: the arms have moved for ~4 s
+MISBEHAVE_AFTER_S = 7.0    # [s] after the view is up: the arms have moved for ~2 s (discovery_settle_s after the controller)
 MIN_RATE_HZ = 20.0
 FK_TOL_M = 1e-3
 _URL = re.compile(r'Foxglove view of \S+ on (ws://[0-9.]+:\d+)')
