@@ -18,8 +18,7 @@ commands are checked, not times (but for the watchdog + slack the brief asks for
 generous; figures are printed (-s).
 
 Arms under way are needed to see a stop: the fixture waits until arm 2 is commanded at wool-winding
-speed, which on a loaded machine can take a while (the controller's 3-cycle staleness check, 6 ms at
-500 Hz, trips on scheduling gaps and each stop restarts its 0.5 s fade-in).
+speed (after the controller's discovery wait, 4 s from its start, and its 0.5 s fade-in).
 """
 
 from __future__ import annotations
@@ -283,12 +282,11 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
     # between NaN states the bridge's good ones fade the commands in again from zero; how far they get
     # depends on this machine's gaps between NaN states (up to ~0.1 s): never beyond the speed before
     assert speed[during].max() <= 1.5 * peak_before, 'a command moved faster while states were NaN'
-    # a fade-in that jumps shows at its start (speed[first]) or as a run of large steps. A single large
-    # step is what a stall that the receive times do not show can leave (commands the keep-last-1 writer
-    # overwrote while this process stalled, say): seen in 2 clean-clone CI runs of 8, 0.021-0.026 rad/s,
-    # each alone. The fade's per-tick law (at most one period per tick) is test_supervisor's.
+    # a fade-in that jumps shows at its start (speed[first]) or as a large step (0.02 rad/s: the largest
+    # measured since the FRI answer got a process of its own is 0.0030, with a core busy too). The fade's
+    # per-tick law (at most one period per tick) is test_supervisor's.
     assert steps.size >= 0.5 * len(fade), f'only {steps.size} of {len(fade)} fade-in steps outside stalls'
     large = steps[steps >= 0.02]
-    assert speed[first] < 0.05 * speed_before and large.size <= 1, f'no smooth fade-in: large steps {large}'
+    assert speed[first] < 0.05 * speed_before and large.size == 0, f'no smooth fade-in: large steps {large}'
     _, q_truth = probe.series('truth', 'arm1', since=t_first - 0.5)
     assert np.isfinite(q_truth).all()
