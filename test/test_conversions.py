@@ -224,9 +224,12 @@ def test_float64_errors():
 
 # ---- rotations and transforms ----
 
+NONZERO_QUATERNIONS = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(   # (x, y, z, w)
+    lambda v: sum(x * x for x in v) > 1e-3)
+
+
 @settings(max_examples=200)
-@given(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
-    lambda v: sum(x * x for x in v) > 1e-3))
+@given(NONZERO_QUATERNIONS)
 def test_quaternion_matches_pinocchio_and_round_trips(v):
     x, y, z, w = v
     R = cv.quaternion_to_rotation(x, y, z, w)
@@ -238,8 +241,7 @@ def test_quaternion_matches_pinocchio_and_round_trips(v):
 
 
 @settings(max_examples=200)
-@given(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
-    lambda v: sum(x * x for x in v) > 1e-3))
+@given(NONZERO_QUATERNIONS)
 def test_quaternion_yaw_is_the_heading_of_its_rotation(v):
     x, y, z, w = v
     R = cv.quaternion_to_rotation(x, y, z, w)
