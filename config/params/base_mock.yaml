@@ -1,11 +1,16 @@
 # Mobile-base mock (vm_fri_mock.base_mock_node, node `base_mock`): the Nomad XR4000 as a holonomic
-# planar base. Publishes /base/odom (nav_msgs/Odometry, frame odom -> base_link) and follows
-# /base/cmd_vel (geometry_msgs/Twist, base frame) in every mode, within limits.*. In modes circle and
-# still a Twist overrides the circle while Twists keep coming (a zero one -- the controller's stop when
-# it loses an arm -- decelerates the base to rest within the acceleration limits; the circle's clock
-# pauses); cmd_vel.timeout_s after the last one the base rests and the circle resumes at its paused
-# phase, re-anchored at the rest pose, its clock ramped up over circle.ramp_s (longer if the limits
-# need it). A non-finite Twist is refused, counted, and stops the base like a zero one.
+# planar base. Publishes /base/odom (nav_msgs/Odometry, frame odom -> base_link). It moves only while
+# the cell's controller runs the task: while the newest /base/motion_enable (std_msgs/Bool, the
+# controller's 50 Hz heartbeat) is true and younger than heartbeat.timeout_s; false or stale, it
+# decelerates to rest within limits.* and holds, the circle's clock paused (before the first true it
+# stays at start, the circle not started); true again, the circle resumes at its paused phase,
+# re-anchored at the rest pose, ramped. While enabled it follows /base/cmd_vel (geometry_msgs/Twist,
+# base frame) in every mode, within limits.*. In modes circle and still a Twist overrides the circle
+# while Twists keep coming (a zero one -- the controller's stop when it loses an arm -- decelerates the
+# base to rest within the acceleration limits; the circle's clock pauses); cmd_vel.timeout_s after the
+# last one the base rests and the circle resumes at its paused phase, re-anchored at the rest pose, its
+# clock ramped up over circle.ramp_s (longer if the limits need it). A non-finite Twist is refused,
+# counted, and stops the base like a zero one.
 #   vm-base-mock --ros-args --params-file config/params/base_mock.yaml
 /**/base_mock:
   ros__parameters:
@@ -22,7 +27,11 @@
     circle.center_direction: 1.5707963267949   # [rad, odom] direction from the start point to the centre
     circle.heading: fixed           # fixed | tangent: keep theta, or turn with the path
     circle.ramp_s: 2.0              # [s] quintic speed ramp from rest (at the start and on resuming)
-    # /base/cmd_vel, in every mode (limits apply to commands and stops, not to the circle itself)
+    # /base/motion_enable, the cell's heartbeat: after the last true the base travels at most
+    # v (timeout + 1/rate_hz) + v^2 / (2 limits.linear_acceleration) (3.9 mm at the scenario's circle)
+    heartbeat.required: true        # true | false: false = move without a controller (the mock alone)
+    heartbeat.timeout_s: 0.1        # [s] 0.04 .. 1.0; a true enable older than this holds the base
+    # /base/cmd_vel, in every mode while enabled (limits apply to commands and stops, not to the circle itself)
     cmd_vel.timeout_s: 0.5          # [s] no command this long -> decelerate to a stop; circle/still: then resume
     limits.linear_velocity: 1.0     # [m/s] norm of (vx, vy) (assumption: the URDF's planar velocity limit)
     limits.angular_velocity: 1.0    # [rad/s]

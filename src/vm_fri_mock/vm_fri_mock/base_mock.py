@@ -1,29 +1,45 @@
 """The Nomad XR4000 as a holonomic planar base: pose (x, y, theta) on the floor and its twist. No ROS.
 
-Modes of :class:`BaseMock`:
+The base is part of the cell (DESIGN.md, "The cell's safety contract"): it moves only while the cell's
+controller is alive and running the task. The controller says so by a heartbeat, the motion enable
+(:meth:`BaseMock.enable`, ``/base/motion_enable`` in the node), modelled on ros2_control
+diff_drive_controller's ``cmd_vel_timeout``: the base may move while the newest enable is true and no
+older than ``heartbeat_timeout_s``; otherwise it is *held* (see Hold below). Before the first true
+enable it stays at ``start`` and the circle's clock does not run: no drift before the task. With
+``heartbeat_required=False`` (a mock run alone) the base is enabled from the start.
+
+Modes of :class:`BaseMock` (while enabled):
 
 * ``still``   -- stays at ``start``;
 * ``circle``  -- drives :class:`vm_description.base_motion.BaseCircle` exactly (the trajectory the offline
-  simulation uses): pose = ``circle.sample(t, start)``; limits are not applied (check
+  simulation uses), its clock starting at the first enable: pose = ``circle.sample(t - t_enable, start)``
+  (``t_enable`` = 0 without a required heartbeat); limits are not applied (check
   :attr:`BaseMock.circle_peak` against them);
 * ``cmd_vel`` -- follows a base-frame velocity command (vx, vy, wz) [m/s, m/s, rad/s], clamped to
   ``limits`` (linear speed norm, |wz|), reached with bounded acceleration (world frame, norm), and
   ramped to zero when the newest command is older than ``cmd_timeout_s``.
 
-Override (modes ``circle`` and ``still``): a command (:meth:`BaseMock.command`) takes the base from its
-circle or still pose and the base follows it exactly as in ``cmd_vel`` mode -- a zero command (the
-controller's stop when it loses an arm) decelerates it to rest within the acceleration limits, not at
-once: a real base cannot stop at once, and a velocity step would break "twist = derivative of the pose"
-in the odometry the controller closes its loop on. The circle's clock pauses meanwhile. Once no command
-has arrived for ``cmd_timeout_s`` the base decelerates to rest (as in ``cmd_vel`` mode), and from rest
-the circle resumes at the phase where it paused, re-anchored at the rest pose: the whole circle is
-shifted by (rest pose - circle pose at the pause), so the resumed motion is the same circle displaced
-by the override's travel (no path back to plan, and the pose stays the exact integral of the twist;
-each override moves the centre by its own travel -- the controller follows odometry, not the centre).
-The circle's clock restarts with the circle's quintic speed ramp, lengthened if need be to
-:attr:`BaseMock.resume_ramp_s` so that the acceleration stays within ``limits`` (when the circle
-itself does): no velocity step on resuming. A non-finite command is refused (counted in
-:attr:`BaseMock.rejected`) and acts as a zero command received at that time: the base stops.
+Pause (modes ``circle`` and ``still``): a command (:meth:`BaseMock.command`, an *override*) or a hold
+takes the base from its circle or still pose and the base follows a target velocity exactly as in
+``cmd_vel`` mode: the command, or zero while held. A zero target (the controller's stop when it loses
+an arm, or a hold) decelerates the base to rest within the acceleration limits, not at once: a real base
+cannot stop at once, and a velocity step would break "twist = derivative of the pose" in the odometry
+the controller closes its loop on. The circle's clock pauses meanwhile. Once the base is enabled, no
+command has arrived for ``cmd_timeout_s`` and the base is at rest, the pause ends and the circle resumes
+at the phase where it paused, re-anchored at the rest pose: the whole circle is shifted by (rest pose -
+circle pose at the pause), so the resumed motion is the same circle displaced by the pause's travel (no
+path back to plan, and the pose stays the exact integral of the twist; each pause moves the centre by
+its own travel -- the controller follows odometry, not the centre). The circle's clock restarts with the
+circle's quintic speed ramp, lengthened if need be to :attr:`BaseMock.resume_ramp_s` so that the
+acceleration stays within ``limits`` (when the circle itself does): no velocity step on resuming. From
+phase 0 (the first enable) the circle's own start ramp is the only one. A non-finite command is refused
+(counted in :attr:`BaseMock.rejected`) and acts as a zero command received at that time: the base stops.
+
+Hold: commands too are followed only while enabled -- whoever sends them, nothing moves the base without
+a live controller. When the enable goes false or stale the base decelerates to rest as for a zero command
+(mode ``cmd_vel`` too) and stays there until enabled again. At speed v the base travels at most
+v (heartbeat_timeout_s + one step) + v^2 / (2 limits.linear_acceleration) after the last true enable
+(3.9 mm at the scenario's circle, 0.1 m in 20 s, with 10 ms steps and the default limits).
 
 :meth:`BaseMock.step` returns a :class:`BaseState`: the true pose, the twist in the base frame (what
 nav_msgs/Odometry carries: twist in child_frame_id), and the reported (odometry) values with
@@ -42,9 +58,13 @@ from vm_description.ramps import ramped_phase
 
 from vm_fri_mock.errors import FriError
 
-__all__ = ['MODES', 'BaseConfigError', 'BaseLimits', 'BaseMock', 'BaseState', 'OdomNoise', 'world_to_base']
+__all__ = ['HEARTBEAT_TIMEOUT_BOUNDS_S', 'MODES', 'BaseConfigError', 'BaseLimits', 'BaseMock', 'BaseState',
+           'OdomNoise', 'world_to_base']
 
 MODES = ('still', 'circle', 'cmd_vel')
+# [s] allowed heartbeat.timeout_s: at least two of the controller's 20 ms enable periods (one late message must
+# not hold the base), at most 1 s (31 mm of drift at the scenario's circle after the controller died)
+HEARTBEAT_TIMEOUT_BOUNDS_S = (0.04, 1.0)
 _QUINTIC_PEAK = 1.875   # max of ds/du of the quintic ramp s(u) = 10u^3 - 15u^4 + 6u^5 (at u = 1/2)
 
 
@@ -114,6 +134,14 @@ def world_to_base(theta: float, v_world: np.ndarray) -> np.ndarray:
     return np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1], v_world[2]])
 
 
+def _heartbeat_timeout(value: float) -> float:
+    low, high = HEARTBEAT_TIMEOUT_BOUNDS_S
+    value = float(value)
+    if not low <= value <= high:
+        raise BaseConfigError('heartbeat.timeout_s', value, f'expected {low:g} <= timeout <= {high:g} [s]')
+    return value
+
+
 class BaseMock:
     """A holonomic planar base.
 
@@ -125,6 +153,8 @@ class BaseMock:
         cmd_timeout_s: a command older than this [s] stops the base (decelerating within limits); in
             modes 'circle' and 'still' the override then ends, once at rest (see the module docstring).
         noise: odometry noise (none if None).
+        heartbeat_timeout_s: a true enable older than this [s] holds the base (HEARTBEAT_TIMEOUT_BOUNDS_S).
+        heartbeat_required: False: enabled from the start, no enable needed (the mock run alone).
 
     Raises:
         BaseConfigError naming the offending setting.
@@ -132,7 +162,8 @@ class BaseMock:
 
     def __init__(self, mode: str = 'still', start: Sequence[float] = (0.0, 0.0, 0.0),
                  circle: Optional[BaseCircle] = None, limits: BaseLimits = BaseLimits(),
-                 cmd_timeout_s: float = 0.5, noise: Optional[OdomNoise] = None) -> None:
+                 cmd_timeout_s: float = 0.5, noise: Optional[OdomNoise] = None,
+                 heartbeat_timeout_s: float = 0.1, heartbeat_required: bool = True) -> None:
         if mode not in MODES:
             raise BaseConfigError('mode', mode, f'expected one of {MODES}')
         start_a = np.array(start, dtype=float)
@@ -141,6 +172,8 @@ class BaseMock:
         self.mode, self.start, self.limits = mode, start_a, limits
         self.circle = circle if circle is not None else BaseCircle()
         self.cmd_timeout_s = _positive('cmd_vel.timeout_s', cmd_timeout_s)
+        self.heartbeat_timeout_s = _heartbeat_timeout(heartbeat_timeout_s)
+        self.heartbeat_required = bool(heartbeat_required)
         self.noise = noise or OdomNoise()
         self._rng = np.random.default_rng(self.noise.seed)
         self._pose = start_a.copy()
@@ -151,17 +184,35 @@ class BaseMock:
         self.commands = 0
         self.rejected = 0                  # non-finite or wrong-size commands refused
         self.timeouts = 0                  # fresh -> stale transitions of the command
-        self.overrides = 0                 # times a command took the base from its circle / still pose
+        self.overrides = 0                 # pauses in which a command took the base from its circle / still pose
+        self.holds = 0                     # enabled -> held transitions (the wait for the first enable not counted)
+        self.enable_value: Optional[bool] = None   # the newest enable (None: none yet)
+        self._enable_t_s = -math.inf
+        self._enabled = False              # at the newest step
+        self._started = False              # enabled at a step so far
         self._stale = True
-        self._overridden = False
+        # waiting for the first enable is a pause at phase 0: the circle's clock has not started
+        self._paused = self.heartbeat_required and mode != 'cmd_vel'
+        self._commanded = False            # a command drove the base in the current pause
         self._tau_s = 0.0                  # circle time [s] of the pose last driven by the circle
-        self._resume: Optional[tuple[float, float]] = None   # (t_s, tau_s) of the newest resume
+        self._resume: Optional[tuple[float, float, float]] = None   # (t_s, tau_s, ramp_s) of the newest resume
         self._offset = np.zeros(3)         # (x, y, theta) shift of the circle by the resumes so far
 
     @property
-    def overridden(self) -> bool:
-        """True from the first fresh command in mode 'circle' or 'still' until the base rests after its timeout."""
-        return self._overridden
+    def paused(self) -> bool:
+        """True while the circle's clock is paused (modes 'circle', 'still'): from a fresh command or a hold
+        until the base rests, enabled, with no fresh command."""
+        return self._paused
+
+    @property
+    def held(self) -> bool:
+        """True if the newest step found no live enable: the base decelerates to rest or stays there."""
+        return not self._enabled
+
+    @property
+    def started(self) -> bool:
+        """True from the first step that found the base enabled (motion may have begun)."""
+        return self._started
 
     @property
     def resume_ramp_s(self) -> float:
@@ -199,20 +250,27 @@ class BaseMock:
         self._cmd, self._cmd_t_s = v, float(t_s)
         self.commands += 1
 
+    def enable(self, on: bool, t_s: float) -> None:
+        """Newest motion enable (the controller's heartbeat), received at ``t_s`` [s]: true = the cell's
+        controller runs the task, the base may move until ``heartbeat_timeout_s`` after it; false = hold."""
+        self.enable_value, self._enable_t_s = bool(on), float(t_s)
+
     def step(self, t_s: float) -> BaseState:
         """Advance to time ``t_s`` [s since start] and return the state there."""
         dt = 0.0 if self._t_s is None else max(0.0, t_s - self._t_s)
         self._t_s = t_s
-        if self.mode != 'cmd_vel' and not self._overridden and self._fresh(t_s):
-            self._overridden = True            # the circle's clock pauses at self._tau_s
-            self.overrides += 1
-        if self.mode == 'cmd_vel' or self._overridden:
+        self._update_enabled(t_s)
+        self._update_stale(t_s)
+        following = self._enabled and self._fresh(t_s)   # commands count only while enabled
+        if self.mode != 'cmd_vel' and (following or not self._enabled):
+            self._paused = True                # the circle's clock pauses at self._tau_s
+            self.overrides += int(following and not self._commanded)
+            self._commanded = self._commanded or following
+        if self.mode == 'cmd_vel' or self._paused:
             if dt > 0.0:
-                self._follow(t_s, dt)
-            if self._overridden and not self._fresh(t_s) and not self._v_world.any():
-                self._overridden = False       # at rest: re-anchor the circle here, resume its clock
-                self._resume = (t_s, self._tau_s)
-                self._offset = self._pose - self.circle.sample(self._tau_s, self.start)[0]
+                self._follow(self._cmd if following else np.zeros(3), dt)
+            if self._paused and self._enabled and not following and not self._v_world.any():
+                self._end_pause(t_s)
         elif self.mode == 'circle':
             self._pose, self._v_world = self._on_circle(t_s)
         twist = world_to_base(self._pose[2], self._v_world)
@@ -223,12 +281,33 @@ class BaseMock:
             twist_r += self._rng.normal(0.0, 1.0, 3) * (n.linear_velocity, n.linear_velocity, n.angular_velocity)
         return BaseState(t_s, self._pose.copy(), twist, pose_r, twist_r)
 
+    def _update_enabled(self, t_s: float) -> None:
+        """Whether the base may move at t_s: a true enable no older than the timeout, or no heartbeat required."""
+        enabled = not self.heartbeat_required or (
+            self.enable_value is True and t_s - self._enable_t_s <= self.heartbeat_timeout_s)
+        self.holds += int(self._enabled and not enabled)
+        self._started = self._started or enabled
+        self._enabled = enabled
+
+    def _update_stale(self, t_s: float) -> None:
+        stale = not self._fresh(t_s)
+        self.timeouts += int(stale and not self._stale)
+        self._stale = stale
+
+    def _end_pause(self, t_s: float) -> None:
+        """At rest, enabled, no fresh command: re-anchor the circle here and resume its clock (ramped,
+        unless it never ran: from phase 0 the circle's own start ramp is the ramp)."""
+        self._paused = self._commanded = False
+        self._resume = (t_s, self._tau_s, self.resume_ramp_s if self._tau_s > 0.0 else 0.0)
+        self._offset = self._pose - self.circle.sample(self._tau_s, self.start)[0]
+
     def _on_circle(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Pose and world rate on the (re-anchored) circle at t_s; the circle's clock runs ramped after a resume."""
-        tau, dtau = t_s, 1.0                   # before any override: BaseCircle exactly
+        tau, dtau = t_s, 1.0                   # no pause yet (no heartbeat required): BaseCircle exactly
         if self._resume is not None:
-            phase, dtau = ramped_phase(t_s - self._resume[0], self.resume_ramp_s)
-            tau = self._resume[1] + phase
+            t_resume, tau_resume, ramp_s = self._resume
+            phase, dtau = ramped_phase(t_s - t_resume, ramp_s)
+            tau = tau_resume + phase
         self._tau_s = tau
         pose, rate = self.circle.sample(tau, self.start)
         return np.asarray(pose, float) + self._offset, np.asarray(rate, float) * dtau
@@ -236,13 +315,10 @@ class BaseMock:
     def _fresh(self, t_s: float) -> bool:
         return self._cmd is not None and t_s - self._cmd_t_s <= self.cmd_timeout_s
 
-    def _follow(self, t_s: float, dt: float) -> None:
+    def _follow(self, target_base: np.ndarray, dt: float) -> None:
+        """One step of dt [s] towards the base-frame velocity ``target_base``, within the limits."""
         lim = self.limits
-        fresh = self._fresh(t_s)
-        if self._stale != (not fresh):
-            self.timeouts += int(not fresh)
-            self._stale = not fresh
-        target = self._cmd.copy() if fresh else np.zeros(3)
+        target = np.array(target_base, dtype=float)
         speed = math.hypot(target[0], target[1])
         if speed > lim.linear_velocity:
             target[:2] *= lim.linear_velocity / speed

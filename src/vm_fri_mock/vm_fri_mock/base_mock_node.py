@@ -1,21 +1,33 @@
 """Node ``base_mock``: the Nomad XR4000 mock (vm_fri_mock.base_mock.BaseMock) behind ROS 2.
 
     vm-base-mock --ros-args -p mode:=circle -p circle.radius:=0.1 -p circle.period_s:=20.0
+    vm-base-mock --ros-args -p heartbeat.required:=false     # alone, without a controller
 
 Publishes nav_msgs/Odometry on ``/base/odom`` at ``rate_hz`` (100 Hz): frame_id ``odom``,
 child_frame_id ``base_link``, pose in odom, twist in base_link (as nav_msgs requires); covariance
-diagonals from the noise settings. It follows geometry_msgs/Twist on ``/base/cmd_vel`` (linear.x,
-linear.y, angular.z in the base frame; clamped to ``limits.*``, reached within the acceleration limits)
-in every mode. In mode ``cmd_vel`` only commands move it; with none for ``cmd_vel.timeout_s`` it
-decelerates to rest. In modes ``circle`` and ``still`` a command overrides the circle (or the still
-pose) for as long as commands keep arriving -- a zero Twist, which the controller sends when it loses an
-arm, decelerates the base to rest within the limits; the circle's clock pauses. With no command for
-``cmd_vel.timeout_s`` the base comes to rest, and the circle resumes from the phase where it paused,
-re-anchored at the rest pose (shifted by the override's travel), its clock ramped up over
-``circle.ramp_s`` or longer if the acceleration limits need it: no jump in pose, phase or velocity.
-Both the override and the resume are logged once. A non-finite Twist is refused (warned at most once a
-second, counted) and stops the base as a zero one would. Names, types, QoS from vm_msgs_py.topics.
-Time: the node's clock, t = 0 at the first tick (or the first command).
+diagonals from the noise settings.
+
+It moves only while the cell's controller runs the task: the controller publishes std_msgs/Bool on
+``/base/motion_enable`` at its state rate (50 Hz), true while it commands the arms, false while it holds
+them. While the newest enable is true and no older than ``heartbeat.timeout_s`` (0.1 s) the base is
+enabled; otherwise it decelerates to rest within the acceleration limits and holds there, the circle's
+clock paused (before the first true enable it stays at its start pose, the circle not started). A true
+enable again resumes the circle as after an override (below). ``heartbeat.required: false`` enables the
+base from the start: the mock alone, as before the heartbeat existed. The first enable is logged at INFO,
+every hold once (WARNING if the heartbeat stopped while the base moved).
+
+While enabled it follows geometry_msgs/Twist on ``/base/cmd_vel`` (linear.x, linear.y, angular.z in the
+base frame; clamped to ``limits.*``, reached within the acceleration limits) in every mode. In mode
+``cmd_vel`` only commands move it; with none for ``cmd_vel.timeout_s`` it decelerates to rest. In modes
+``circle`` and ``still`` a command overrides the circle (or the still pose) for as long as commands keep
+arriving -- a zero Twist, which the controller sends when it loses an arm, decelerates the base to rest
+within the limits; the circle's clock pauses. With no command for ``cmd_vel.timeout_s`` the base comes to
+rest, and the circle resumes from the phase where it paused, re-anchored at the rest pose (shifted by
+the override's travel), its clock ramped up over ``circle.ramp_s`` or longer if the acceleration limits
+need it: no jump in pose, phase or velocity. Both the override and the resume are logged once. A
+non-finite Twist is refused (warned at most once a second, counted) and stops the base as a zero one
+would. Names, types, QoS from vm_msgs_py.topics. Time: the node's clock, t = 0 at the first tick (or
+the first message received); enables and commands are timed at their reception.
 """
 
 from __future__ import annotations
@@ -68,7 +80,8 @@ class BaseMockNode(Node):
             limits = BaseLimits(p('limits.linear_velocity', 1.0), p('limits.angular_velocity', 1.0),
                                 p('limits.linear_acceleration', 1.0), p('limits.angular_acceleration', 2.0))
             self.base = BaseMock(p('mode', 'circle'), (p('start.x', 0.0), p('start.y', 0.0), p('start.theta', 0.0)),
-                                 circle, limits, p('cmd_vel.timeout_s', 0.5), self.noise)
+                                 circle, limits, p('cmd_vel.timeout_s', 0.5), self.noise,
+                                 p('heartbeat.timeout_s', 0.1), p('heartbeat.required', True))
         except BaseConfigError as err:
             raise InvalidParameterValueException(err.name, err.value, err.reason) from None
         if not 0.0 < rate_hz <= 1000.0:
@@ -81,9 +94,15 @@ class BaseMockNode(Node):
         self.odom = self._odometry_template()
         spec = topic_spec('base_cmd_vel')
         self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_cmd_vel, qos_profile(spec.qos_kind))
+        spec = topic_spec('base_motion_enable')
+        self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_enable, qos_profile(spec.qos_kind))
         self.t0_ns = None
+        self._moving = False              # the newest odometry had a nonzero twist
         self.create_timer(1.0 / rate_hz, self._tick)
-        self.get_logger().info(f'base mock: mode {self.base.mode}, {rate_hz:g} Hz on {topic_spec("base_odom").pattern}')
+        gate = (f'moves only while {spec.pattern} is true (heartbeat.timeout_s {self.base.heartbeat_timeout_s:g} s)'
+                if self.base.heartbeat_required else 'heartbeat.required false: moves without a controller')
+        odom = topic_spec('base_odom').pattern
+        self.get_logger().info(f'base mock: mode {self.base.mode}, {rate_hz:g} Hz on {odom}, {gate}')
 
     def _now_s(self) -> tuple[int, float]:
         now_ns = self.get_clock().now().nanoseconds
@@ -97,12 +116,19 @@ class BaseMockNode(Node):
         except BaseConfigError as err:
             self.get_logger().warning(f'{err} (rejected so far: {self.base.rejected})', throttle_duration_sec=1.0)
 
+    def _on_enable(self, msg) -> None:
+        self.base.enable(msg.data, self._now_s()[1])
+
     def _tick(self) -> None:
         now_ns, t_s = self._now_s()
-        overridden = self.base.overridden
+        paused, held, started, overrides = self.base.paused, self.base.held, self.base.started, self.base.overrides
+        moving = self._moving
         state = self.base.step(t_s)
-        if self.base.overridden != overridden:
-            self._log_override(state.pose)
+        self._moving = bool(np.any(state.twist_base))
+        if (self.base.held != held or self.base.started != started) and self.base.heartbeat_required:
+            self._log_enable(state.pose, moving, first=not started)
+        if self.base.overrides != overrides or (self.base.paused != paused and self.base.started == started):
+            self._log_pause(state.pose)
         (x, y, theta), (vx, vy, wz) = state.reported_pose, state.reported_twist_base
         if not all(math.isfinite(v) for v in (x, y, theta, vx, vy, wz)):
             self.get_logger().error('non-finite base state: odometry not published', throttle_duration_sec=1.0)
@@ -124,17 +150,38 @@ class BaseMockNode(Node):
             'pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.orientation.z', 'pose.pose.orientation.w',
             'twist.twist.linear.x', 'twist.twist.linear.y', 'twist.twist.angular.z'))
 
-    def _log_override(self, pose: np.ndarray) -> None:
-        at = f'({pose[0]:.3f} m, {pose[1]:.3f} m, {pose[2]:.3f} rad)'
-        if self.base.overridden:
-            self.get_logger().info(f'/base/cmd_vel overrides the {self.base.mode} mode at {at}: following it '
-                                   f'(override {self.base.overrides})')
-        elif self.base.mode == 'circle':
-            self.get_logger().info(f'no /base/cmd_vel for {self.base.cmd_timeout_s:g} s, at rest at {at}: the circle '
-                                   f'resumes from its paused phase, re-anchored here, ramped over '
-                                   f'{self.base.resume_ramp_s:.2f} s')
+    def _log_enable(self, pose: np.ndarray, moving: bool, first: bool) -> None:
+        """Once per change of the heartbeat's verdict: the first start (INFO), each hold (WARNING if the
+        heartbeat stopped while the base moved), each re-enable."""
+        at, log = _at(pose), self.get_logger()
+        if first:
+            log.info(f'motion enabled (/base/motion_enable true): the base starts its {self.base.mode} mode at {at}')
+        elif not self.base.held:
+            log.info(f'motion enabled again at {at} (hold {self.base.holds} over)')
+        elif self.base.enable_value is False:
+            log.info(f'motion enable false (the controller holds): the base decelerates to rest from {at} '
+                     f'(hold {self.base.holds})')
         else:
-            self.get_logger().info(f'no /base/cmd_vel for {self.base.cmd_timeout_s:g} s: the base holds still at {at}')
+            (log.warning if moving else log.info)(
+                f'no motion enable for {self.base.heartbeat_timeout_s:g} s: the base decelerates to rest from {at} '
+                f'(hold {self.base.holds})')
+
+    def _log_pause(self, pose: np.ndarray) -> None:
+        """Once per override and once per resume of the circle (holds are logged by _log_enable)."""
+        at, log = _at(pose), self.get_logger()
+        if self.base.paused and not self.base.held:
+            log.info(f'/base/cmd_vel overrides the {self.base.mode} mode at {at}: following it '
+                     f'(override {self.base.overrides})')
+        elif not self.base.paused and self.base.mode == 'circle':
+            log.info(f'at rest at {at}, enabled, no /base/cmd_vel for {self.base.cmd_timeout_s:g} s: the circle '
+                     f'resumes from its paused phase, re-anchored here, ramped over {self.base.resume_ramp_s:.2f} s')
+        elif not self.base.paused:
+            log.info(f'at rest at {at}, enabled, no /base/cmd_vel for {self.base.cmd_timeout_s:g} s: '
+                     'the base holds still')
+
+
+def _at(pose: np.ndarray) -> str:
+    return f'({pose[0]:.3f} m, {pose[1]:.3f} m, {pose[2]:.3f} rad)'
 
 
 def main(args=None) -> int:
