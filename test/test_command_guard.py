@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from vm_fri_mock.bridge import BridgeConfigError, BridgeError, CommandGuard, CommandRejectedError, check_velocity
-from vm_fri_mock.bridge.command_guard import IMPOSSIBLE_BEYOND_RAD, robot_limits
+from vm_fri_mock.bridge.command_guard import (IMPOSSIBLE_BEYOND_RAD, MAX_COMMAND_TIMEOUT_S, check_within_robot,
+                                              robot_limits)
 from vm_fri_mock.errors import FriError
 
 N = 7
@@ -96,7 +97,7 @@ def test_step_before_sync_raises():
        dqs=st.lists(st.lists(st.floats(-1e6, 1e6), min_size=N, max_size=N), min_size=1, max_size=20),
        dt=st.floats(1e-3, 0.1))
 def test_never_a_jump_and_never_further_outside(q0, dqs, dt):
-    g = guard(1.0)
+    g = guard(0.2)
     q = g.sync(np.array(q0))
     for dq in dqs:
         q_next = g.step(np.array(dq), 0.0, dt)
@@ -129,12 +130,39 @@ def test_check_velocity_returns_a_fresh_copy():
     (dict(dq_max=[1.0] * 3), 'limits.dq_max'),
     (dict(q_max=[np.nan] * 7), 'limits.q_max'),
     (dict(command_timeout_s=0.0), 'command_timeout_s'),
+    (dict(command_timeout_s=1e9), 'command_timeout_s'),     # a watchdog that never bites
+    (dict(command_timeout_s=float('nan')), 'command_timeout_s'),
 ])
 def test_bad_configuration_names_the_parameter(kwargs, name):
     args = dict(q_min=Q_MIN, q_max=Q_MAX, dq_max=DQ_MAX, command_timeout_s=0.05) | kwargs
     with pytest.raises(BridgeConfigError) as info:
         CommandGuard(**args)
     assert info.value.name == name
+
+
+def test_a_watchdog_beyond_its_bound_names_value_and_bound():
+    with pytest.raises(BridgeConfigError, match=r'command_timeout_s = 0\.5: .*<= 0\.2'):
+        CommandGuard(Q_MIN, Q_MAX, DQ_MAX, 0.5)
+    assert CommandGuard(Q_MIN, Q_MAX, DQ_MAX, MAX_COMMAND_TIMEOUT_S).command_timeout_s == 0.2
+
+
+@pytest.mark.parametrize('which, name', [(0, 'limits.q_min'), (1, 'limits.q_max'), (2, 'limits.dq_max')])
+def test_limits_beyond_the_urdf_are_refused(which, name):
+    hardware = list(robot_limits('lwr4', 0.0, 1.0))
+    check_within_robot(*hardware, 'lwr4')                                        # the URDF's own values ...
+    check_within_robot(hardware[0] + 0.1, hardware[1] - 0.1, 0.5 * hardware[2])  # ... and narrower ones pass
+    wider = [a.copy() for a in hardware]
+    wider[which][3] += -0.01 if which == 0 else 0.01                             # one joint a little beyond
+    with pytest.raises(BridgeConfigError) as info:
+        check_within_robot(*wider)
+    assert info.value.name == name and 'lwr4 hardware limits' in info.value.reason
+
+
+def test_a_position_no_arm_can_be_at_is_clamped_even_on_a_held_cycle():
+    """dt 0 (no measured cycle yet) holds, but never at a position beyond the limits + 0.1 rad."""
+    g = guard()
+    g.sync(Q_MAX + 10.0)
+    np.testing.assert_array_equal(g.step(np.ones(N), 0.0, 0.0), Q_MAX)
 
 
 def test_default_limits_are_the_lwr4_urdf_with_margin():
@@ -154,7 +182,7 @@ def test_default_limits_are_the_lwr4_urdf_with_margin():
        dq=st.lists(st.floats(-1e6, 1e6), min_size=N, max_size=N))
 def test_a_position_no_arm_can_be_at_is_commanded_within_the_limits_at_once(beyond, side, dq):
     """Synced to a mirror far beyond the limits (a faulty KRC): the first command is within them."""
-    g = guard(1.0)
+    g = guard(0.2)
     side = np.array(side)
     g.sync(np.where(side > 0, Q_MAX, Q_MIN) + side * np.array(beyond))
     q = g.step(np.array(dq), 0.0, DT)

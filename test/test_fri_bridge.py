@@ -33,6 +33,8 @@ class FakeKrc:
 
     In CMD it applies the answer as a KRC would: the commanded position becomes
     cmd_jnt_pos + cmd_jnt_pos_fri_offset (offset = jnt_pos - KRL position), and the arm follows it.
+    Like a KRC it sends no faster than its cycle (``period_s``; None: the declared msr sample time,
+    at most 0.1 s): the remote integrates no longer a step than the arrival rate shows.
     """
 
     def __init__(self, remote_port: int, q0=None, bind_host: str = '127.0.0.1') -> None:
@@ -43,6 +45,8 @@ class FakeKrc:
         self.msr = self.measurement(q0)
         self.sent: list[int] = []
         self.answers: list[CmdDatagram] = []
+        self.period_s: float | None = None
+        self.sent_at: list[float] = []          # [s] time.monotonic() just before each send
 
     @staticmethod
     def measurement(q0=None) -> MsrDatagram:
@@ -63,8 +67,12 @@ class FakeKrc:
 
     def send(self) -> int:
         m = self.msr
+        period_s = min(m.intf.desired_msr_sample_time, 0.1) if self.period_s is None else self.period_s
+        if self.sent_at:
+            time.sleep(max(0.0, self.sent_at[-1] + period_s - time.monotonic()))
         m.head.send_seq_count = next_seq(m.head.send_seq_count)
         m.intf.timestamp += m.intf.desired_msr_sample_time
+        self.sent_at.append(time.monotonic())
         self.sock.sendto(encode_msr(m), self.remote)
         self.sent.append(m.head.send_seq_count)
         return m.head.send_seq_count
@@ -214,6 +222,7 @@ def test_position_control_gets_jntpos_flags_only(bridge):
 def test_constant_velocity_integrates_with_the_cmd_sample_time(bridge):
     remote, krc = bridge
     krc.msr.intf.desired_cmd_sample_time = 0.004   # not the msr sample time: the command step counts
+    krc.period_s = 0.004                           # (sent at the command cycle: no faster than declared)
     q0 = krc.exchange().cmd.jnt_pos
     to_cmd(krc)
     dq = np.array([0.1, -0.1, 0.2, -0.2, 0.3, 0.05, -0.05])
@@ -285,6 +294,8 @@ def test_datagrams_from_another_address_dropped_and_counted(bridge):
         wait_for(lambda: remote.foreign == 5, what='5 foreign datagrams counted')
         krc.exchange()
         wait_for(lambda: remote.answers == 1, what='one answer counted')
+        s = remote.status()            # valid measurements from elsewhere: a second source (test_fri_link_sources)
+        assert s.foreign_measurements == 5 and s.source_faults == 1 and '127.0.0.2:' in s.source_fault
     finally:
         stranger.close()
 
@@ -524,7 +535,7 @@ def test_node_without_namespace_or_with_bad_values_names_the_parameter(ros):
         FriBridgeNode(context=ctx)
     for name, value in (('jnt_stiffness', [1.0, 2.0]), ('min_command_quality', 'GREAT'),
                         ('limits.dq_max', [0.0] * 7), ('krl.index', 16), ('compliance.low_stiffness', 5000.0),
-                        ('external_decimation', 0), ('krl.rearm_s', 0.0)):
+                        ('external_decimation', 0), ('krl.rearm_s', 0.0), ('command_timeout_s', 1e9)):
         overrides = [Parameter('port', value=0), Parameter(name, value=value)]
         if name.startswith('compliance'):
             overrides.append(Parameter('compliance.enabled', value=True))
@@ -601,6 +612,7 @@ def test_a_second_sender_on_the_krcs_address_is_never_answered_nor_moves_the_arm
             except TimeoutError:
                 pass
         wait_for(lambda: remote.foreign == sent, what=f'{sent} foreign datagrams counted')
+        s = remote.status()
     finally:
         attacker.close()
     steps = np.abs(np.diff(qs, axis=0))
@@ -609,6 +621,10 @@ def test_a_second_sender_on_the_krcs_address_is_never_answered_nor_moves_the_arm
     assert answered == 0 and remote.foreign == sent
     assert (steps <= DQ_MAX * DT * 1.001 + 1e-9).all(), 'a command stepped faster than the joint can move'
     assert remote.status().krc_source == f'127.0.0.1:{krc.port}'
+    # and it is a fault, not noise: the arm held from the first of them on, both sources named
+    np.testing.assert_array_equal(steps, 0.0)
+    assert s.foreign_measurements == sent and s.source_faults == 1 and not s.command_mode
+    assert f'127.0.0.1:{krc.port}' in s.source_fault and s.foreign_source in s.source_fault
 
 
 def test_the_first_valid_sender_is_the_krc_for_the_remotes_life(bridge):
@@ -621,7 +637,10 @@ def test_the_first_valid_sender_is_the_krc_for_the_remotes_life(bridge):
         krc.send()
         assert krc.receive(0.3) is None
         wait_for(lambda: remote.foreign == 1, what='the later sender counted foreign')
-        assert remote.status().krc_source == f'127.0.0.1:{early.port}'
+        s = remote.status()
+        assert s.krc_source == f'127.0.0.1:{early.port}'
+        # ... and the later one is not ignored silently: a second source, both named
+        assert s.source_faults == 1 and f'127.0.0.1:{krc.port}' in s.source_fault
     finally:
         early.close()
 

@@ -10,10 +10,11 @@ stop) -> CMD again, with a correct mirror in MON; a velocity command moves the s
 v t (the truth equals what the bridge commanded, which is v x the FRI time it integrated, which is
 ~ the wall time); the watchdog holds the arm when commands stop; packet loss 5 %, delay, duplicates
 and detectable corruption survived by both sides and counted on both (the bridge refuses exactly the
-corrupted datagrams, sees every drop to MON); duplicated measurements while moving fast do not drop the
-loop (a bridge bug fixed with this test); forced drops to MON (a command beyond the velocity limit
-through a guard hook, a 0.2 s stall of the bridge's thread) recovered by the bridge asking for CMD
-again, with no jump in the arm's position; and the same wiring as two node processes.
+corrupted datagrams, sees every drop to MON, takes none of it for a second source); duplicated
+measurements while moving fast do not drop the loop (a bridge bug fixed with this test); forced
+drops to MON (a command beyond the velocity limit through a guard hook, a 0.2 s stall of the
+bridge's thread) recovered by the bridge asking for CMD again, with no jump in the arm's position;
+and the same wiring as two node processes.
 
 No timing asserts: the machine is shared and has two cores, so waits are generous and checks are
 on counters and positions with loose tolerances. Under load the loop may drop to MON on its own
@@ -264,6 +265,8 @@ def test_velocity_moves_joint_by_v_t_and_watchdog_holds(loop):
     assert 0.25 * t_s < t_fri_s < (t_s + COMMAND_TIMEOUT_S) * 1.05, (t_fri_s, t_s, lp.krc.timing.summary())
     status = lp.remote.status()
     assert status.watchdog_trips >= trips + 1 and status.watchdog_holding
+    # the mock sends at the cycle it declares: never capped by the arrival rate, never a second source
+    assert status.cycle_time_capped == 0 and status.source_faults == 0, status
     # it holds: still in CMD (or dropped and stopped), not moving
     time.sleep(0.5)
     assert np.abs(lp.truth().q - q1).max() < HOLD_TOL_RAD
@@ -298,6 +301,7 @@ def test_mock_faults_survived_and_counted_on_both_sides(loop):
     # every corrupted measurement (and its copies) was refused by the bridge, nothing else was
     assert st.tx_corrupted <= status.malformed <= st.tx_corrupted + st.tx_duplicated, (status, st.as_dict())
     assert status.foreign == 0 and status.socket_errors == 0 and status.callback_errors == 0
+    assert status.source_faults == 0                             # copies of its own measurements are no second source
     assert status.answers == status.measurements                 # every valid measurement answered
     assert st.rx_ok <= status.answers and st.rx_malformed == 0 and st.rx_unknown_refl == 0
     assert lp.krc.loop_errors == 0

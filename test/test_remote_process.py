@@ -215,3 +215,30 @@ def test_a_command_flood_never_holds_up_an_answer():
         t.join(5.0)
         remote.stop()
         krc.close()
+
+
+def test_a_second_source_reaches_the_nodes_status_and_record_as_no_command_mode():
+    """The fault is the FRI process's to find; the node learns it from the status (and the records'
+    command_mode) that the process sends at once on the change, while the arm already holds."""
+    node = Node()
+    remote = node.start()
+    krc, second = FakeKrc(remote.port), FakeKrc(remote.port)
+    try:
+        krc.msr.intf.state = FriState.CMD
+        q0 = krc.exchange().cmd.jnt_pos.copy()
+        remote.submit_velocity(np.full(7, 0.1), time.monotonic_ns() + 10**12)   # fresh for the test's life
+        wait_for(lambda: (krc.exchange().cmd.jnt_pos > q0 + 1e-5).all() and node.records[-1].command_mode,
+                 what='moving in command mode')
+        q_moving = krc.exchange().cmd.jnt_pos.copy()
+        second.send()
+        q_held = krc.exchange().cmd.jnt_pos
+        np.testing.assert_array_equal(q_held, q_moving)      # held from the first foreign measurement on
+        wait_for(lambda: node.statuses and node.statuses[-1].source_fault, what='the fault in the status')
+        s = node.statuses[-1]
+        assert not s.command_mode and s.source_faults == 1 and s.foreign_source == f'127.0.0.1:{second.port}'
+        assert not node.records[-1].command_mode
+        np.testing.assert_array_equal(krc.exchange().cmd.jnt_pos, q_held)
+    finally:
+        remote.stop()
+        krc.close()
+        second.close()

@@ -12,7 +12,7 @@
     krl.index: 15                   # $FRI_FRM_INT[16]
     krl.command_value: 10           # friStart
     krl.monitor_value: 20           # friStop (also acknowledges a forced drop: the program sets $FRI_TO_INT[16] = 10)
-    krl.request_timeout_s: 3.0      # [s] the program needs 0.6 s and more to start
-    krl.rearm_s: 0.5                # [s] seen by its 50 ms loop even behind a 0.3 s message
+    krl.request_timeout_s: 3.0      # [s] (0, 30] the program needs 0.6 s and more to start
+    krl.rearm_s: 0.5                # [s] (0, 5] seen by its 50 ms loop even behind a 0.3 s message
     krl.scheme_index: 14            # $FRI_FRM_INT[15]
     krl.scheme_value: 30            # joint impedance (the bridge's stiffness, damping and compliance apply)

@@ -23,10 +23,12 @@ gives ``/<arm>/...``; names, types and QoS from vm_msgs_py.topics):
   A flood of commands costs the ROS side takes, never the FRI answer.
 
 Whether the arm moves: fri_status ``command_mode`` is 'true' only while the KRC is in CMD (drives
-on) and the bridge integrates the commands; ``fresh`` is 'false' when the last measurement is
-older than ``stale_after_s``. The status level is OK only when both hold (WARN: not commanding,
-ERROR: stale). Parameters, with units and choices: config/params/fri_bridge.yaml; only
-``auto_command`` can change at run time.
+on) and the bridge integrates the commands -- not while a second FRI source holds the arm
+(``source_fault`` names both; logged as an ERROR once per episode, see vm_fri_mock.bridge.remote);
+``fresh`` is 'false' when the last measurement is older than ``stale_after_s`` (a KRC silent for
+SILENT_WARN_S is logged once per silence). The status level is OK only when both hold (WARN: not
+commanding, ERROR: stale or a second source). Parameters, with units, choices and bounds:
+config/params/fri_bridge.yaml; only ``auto_command`` can change at run time.
 """
 
 from __future__ import annotations
@@ -52,12 +54,15 @@ from vm_msgs_py.topics import msg_class, publisher_qos_profile, qos_profile, top
 
 from vm_fri_mock.bridge import (BridgeConfigError, BridgeError, CommandGuard, CompliancePolicy, CycleRecord,
                                 KrlHandshake, RemoteConfig, RemoteProcess, RemoteStatus, check_velocity,
-                                robot_limits)
+                                check_within_robot, robot_limits)
 from vm_fri_mock.fri import DEFAULT_PORT, LBR_MNJ, FriQuality
 
 LWR_JOINTS = ['a1', 'a2', 'e1', 'a3', 'a4', 'a5', 'a6']
 # The fri-link thread should get the GIL back within a fraction of a cycle when a record arrives.
 GIL_SWITCH_INTERVAL_S = 5e-4
+SILENT_WARN_S = 1.0            # [s] a KRC that served and then sent nothing this long is logged (once)
+MAX_STALE_AFTER_S = 1.0        # [s] fri_status must say stale well before anyone would call the arm lost
+MAX_COMPLIANCE_S = 30.0        # [s] compliance.ramp_s and compliance.hold_s
 _PORT = ParameterDescriptor(integer_range=[IntegerRange(from_value=0, to_value=65535, step=1)])
 _NUMBERS = ParameterDescriptor(dynamic_typing=True)   # 1 or 7 numbers, ints accepted, checked below
 _EMPTY = np.empty(0)
@@ -108,15 +113,26 @@ class FriBridgeNode(Node):
             raise InvalidParameterValueException('external_decimation', self.external_every, 'expected 1..1000')
         if not 0.0 < status_rate_hz <= 100.0:
             raise InvalidParameterValueException('status_rate_hz', status_rate_hz, 'expected 0 < rate <= 100 [Hz]')
+        if not 0.0 < self.stale_after_s <= MAX_STALE_AFTER_S:
+            raise InvalidParameterValueException('stale_after_s', self.stale_after_s,
+                                                 f'expected 0 < t <= {MAX_STALE_AFTER_S} [s]')
+        for name in ('ramp_s', 'hold_s'):   # (CompliancePolicy itself asks for finite >= 0 only)
+            if not 0.0 <= compliance[1][name] <= MAX_COMPLIANCE_S:
+                raise InvalidParameterValueException(f'compliance.{name}', compliance[1][name],
+                                                     f'expected 0 <= t <= {MAX_COMPLIANCE_S} [s]')
         if config['min_command_quality'] not in FriQuality.__members__:
             raise InvalidParameterValueException('min_command_quality', config['min_command_quality'],
                                                  f'expected one of {list(FriQuality.__members__)}')
         config['min_command_quality'] = FriQuality[config['min_command_quality']]
         config['handshake'] = self._checked(KrlHandshake, *config['handshake'])
+        self._checked(check_within_robot, *limits[:3], robot)
         guard = self._checked(CommandGuard, *limits)
         policy = self._checked(CompliancePolicy, stiffness, n=LBR_MNJ, **compliance[1]) if compliance[0] else None
         self.msgs = _Messages(self)
         self._source_said = False
+        self._faults_said = 0                 # source fault episodes logged
+        self._fault_open = False              # a source fault logged and not yet over
+        self._silent_said_at = -1             # measurements counted when the KRC's last silence was logged
         self.failure: str | None = None       # set when the FRI process ends: the node stops, exit code 1
         name, cls, qos = _relative('velocity_commands')
         self.commands = PolledSubscription(self, cls, name, qos)
@@ -184,6 +200,29 @@ class FriBridgeNode(Node):
             how = 'krc_port' if self.remote.config.krc_port else 'the first measurement heard; set krc_port to fix it'
             self.get_logger().info(f'serving the KRC at {status.krc_source} ({how}); datagrams from any other '
                                    'source are dropped and counted as foreign')
+        self._say_source_fault(status)
+        self._say_silence(status)
+
+    def _say_source_fault(self, status: RemoteStatus) -> None:
+        """One ERROR per episode of a second source (the remote holds the arm), one INFO at its end."""
+        if status.source_faults > self._faults_said:
+            self._faults_said = status.source_faults
+            self._fault_open = True
+            self.get_logger().error(
+                f'second FRI source: serving {status.krc_source or "no KRC yet"}, valid measurements also from '
+                f'{status.foreign_source}; the arm holds (command_mode false) until '
+                f'{self.remote.config.source_fault_hold_s:g} s after they stop. A second launch or a stray '
+                f'sender on this port? (episode {status.source_faults}, {status.foreign_measurements} so far)')
+        elif self._fault_open and not status.source_fault:
+            self._fault_open = False
+            self.get_logger().info(f'the second FRI source {status.foreign_source} is quiet: the arm may move again')
+
+    def _say_silence(self, status: RemoteStatus) -> None:
+        """One WARNING when the served KRC falls silent for SILENT_WARN_S; again only after it sent."""
+        age = status.last_measurement_age_s
+        if age is not None and age > SILENT_WARN_S and status.measurements != self._silent_said_at:
+            self._silent_said_at = status.measurements
+            self.get_logger().warning(f'KRC at {status.krc_source} silent for {age:.1f} s (fri_status fresh: false)')
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         for param in params:
@@ -255,7 +294,9 @@ class _Messages:
         age = s.last_measurement_age_s
         fresh = age is not None and age <= stale_after_s
         state = s.state.name if s.state is not None else 'NONE'
-        if not fresh:
+        if s.source_fault:
+            level, text = DiagnosticStatus.ERROR, s.source_fault
+        elif not fresh:
             level, text = DiagnosticStatus.ERROR, 'no measurements' if age is None else f'stale ({age:.3f} s)'
         elif s.command_mode:
             level, text = DiagnosticStatus.OK, 'command mode'

@@ -8,14 +8,16 @@ Sits between the controller's velocity command and ``cmd.jnt_pos`` of the FRI an
 * clamps the integrated position to ``[q_min, q_max]`` [rad]. A position that is already outside
   (the guard was synced to a mirrored pose beyond the configured limits) is never pulled back
   in one step: such a joint may stay or move inwards, at most ``dq_max * dt`` per cycle;
-* integrates ``q += dq * dt`` with the cycle time the KRC reports.
+* integrates ``q += dq * dt`` with the cycle time it is given (the KRC's declared one, at most
+  what the measurements' arrival rate shows: vm_fri_mock.bridge.remote).
 
 Hence, by construction, ``|q_next - q| <= dq_max * dt`` for every joint in every cycle: the guard
 cannot send a jump. In monitor mode the owner calls :meth:`CommandGuard.sync` with the mirrored
 position every cycle, so the first command-mode cycle starts exactly where the KRC stands.
 
 :func:`check_velocity` validates an incoming command (length, numbers, finiteness);
-:func:`robot_limits` gives the default limits from the robot's URDF with a margin.
+:func:`robot_limits` gives the default limits from the robot's URDF with a margin, and
+:func:`check_within_robot` refuses overrides beyond that URDF.
 No ROS in here: plain numpy, testable alone.
 """
 
@@ -30,13 +32,16 @@ from vm_fri_mock.bridge.errors import BridgeConfigError, BridgeError, CommandRej
 __all__ = [
     'DEFAULT_POSITION_MARGIN_RAD',
     'DEFAULT_VELOCITY_SCALE',
+    'MAX_COMMAND_TIMEOUT_S',
     'CommandGuard',
     'check_velocity',
+    'check_within_robot',
     'robot_limits',
 ]
 
 DEFAULT_POSITION_MARGIN_RAD = float(np.deg2rad(2.0))   # [rad] kept off each hardware position limit
 DEFAULT_VELOCITY_SCALE = 0.9                           # [1] fraction of the hardware velocity limit
+MAX_COMMAND_TIMEOUT_S = 0.2                            # [s] the longest watchdog the guard accepts
 
 
 def _vector(name: str, values: object, n: int) -> np.ndarray:
@@ -60,7 +65,9 @@ class CommandGuard:
     Args:
         q_min, q_max: joint position limits [rad], (n,) each, q_min < q_max.
         dq_max: joint velocity limits [rad/s], (n,), > 0.
-        command_timeout_s: a command older than this [s] is replaced by zero velocity (hold).
+        command_timeout_s: a command older than this [s] is replaced by zero velocity (hold);
+            0 < t <= MAX_COMMAND_TIMEOUT_S (0.2 s: a watchdog of seconds lets a dead controller's
+            last command drive the arm for that long).
 
     Raises:
         BridgeConfigError naming the offending argument by its ROS parameter name (limits.q_min, ...).
@@ -78,8 +85,9 @@ class CommandGuard:
             raise BridgeConfigError('limits.q_max', q_max, f'every q_max must exceed q_min {self.q_min.tolist()}')
         if not (self.dq_max > 0.0).all():
             raise BridgeConfigError('limits.dq_max', dq_max, 'every velocity limit must be > 0 [rad/s]')
-        if not (0.0 < command_timeout_s < np.inf):
-            raise BridgeConfigError('command_timeout_s', command_timeout_s, 'expected a finite time > 0 [s]')
+        if not 0.0 < command_timeout_s <= MAX_COMMAND_TIMEOUT_S:
+            raise BridgeConfigError('command_timeout_s', command_timeout_s,
+                                    f'expected 0 < timeout <= {MAX_COMMAND_TIMEOUT_S} [s]')
         self.n = n
         self.command_timeout_s = float(command_timeout_s)
         self._zero = np.zeros(n)
@@ -105,7 +113,8 @@ class CommandGuard:
         """The next commanded position [rad] for velocity ``dq`` [rad/s] received ``age_s`` [s] ago.
 
         ``dq`` None (no command yet) or older than the timeout means hold. ``dt_s`` [s] is the
-        KRC's command sample time; a non-positive one holds as well.
+        cycle to integrate over (the KRC's command sample time, checked against the arrival rate by
+        the remote); a non-positive one holds as well.
 
         Raises:
             BridgeError if called before :meth:`sync`.
@@ -121,14 +130,15 @@ class CommandGuard:
             self.holding = True
         else:
             self.holding = False
-        if not dt_s > 0.0:
-            return q
         if ((q < self.q_min - IMPOSSIBLE_BEYOND_RAD) | (q > self.q_max + IMPOSSIBLE_BEYOND_RAD)).any():
             # synced to a mirror no arm can be at (a faulty KRC, a corrupted datagram): command a
-            # position within the limits from the first command cycle on. A joint just outside (the
-            # margin band, a tracking error) is not clamped: it moves back inwards at dq_max, no jump
-            q = np.minimum(np.maximum(q, self.q_min), self.q_max)
+            # position within the limits from the first command cycle on, held ones too. A joint just
+            # outside (the margin band, a tracking error) is not clamped: it moves back inwards at
+            # dq_max, no jump
+            q = self._q = np.minimum(np.maximum(q, self.q_min), self.q_max)
             self.position_clamped_cycles += 1
+        if not dt_s > 0.0:
+            return q
         # velocities that keep q within [q_min, q_max] (q is inside by now, so 0 is always allowed)
         lo = (self.q_min - q) / dt_s
         hi = (self.q_max - q) / dt_s
@@ -195,3 +205,19 @@ def robot_limits(robot: str = 'lwr4', position_margin_rad: float = DEFAULT_POSIT
         raise BridgeConfigError('limits.velocity_scale', velocity_scale, 'expected 0 < scale <= 1')
     return (np.array(arm.q_lower) + position_margin_rad, np.array(arm.q_upper) - position_margin_rad,
             np.array(arm.dq_max) * velocity_scale)
+
+
+def check_within_robot(q_min: Sequence[float], q_max: Sequence[float], dq_max: Sequence[float],
+                       robot: str = 'lwr4') -> None:
+    """Refuse limits beyond ``robot``'s hardware (its URDF, no margin): an override may only narrow them.
+
+    Raises:
+        BridgeConfigError naming the parameter (limits.q_min, limits.q_max, limits.dq_max), its
+        value and the hardware limit.
+    """
+    hw_min, hw_max, hw_dq = robot_limits(robot, 0.0, 1.0)
+    for name, values, bound, sign in (('limits.q_min', q_min, hw_min, -1.0), ('limits.q_max', q_max, hw_max, 1.0),
+                                      ('limits.dq_max', dq_max, hw_dq, 1.0)):
+        # (a limit written with the URDF's own digits is not beyond it)
+        if not (sign * _vector(name, values, bound.size) <= sign * bound + 1e-9).all():
+            raise BridgeConfigError(name, values, f'beyond the {robot} hardware limits {np.round(bound, 4).tolist()}')

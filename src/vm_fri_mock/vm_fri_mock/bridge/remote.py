@@ -19,9 +19,20 @@ The only state shared with the outside is
 so no lock sits on the answer path. The remote serves one KRC: datagrams from anyone but
 ``krc_host``, and from any source port but ``krc_port`` -- or, with ``krc_port`` 0, but the port
 of the first valid measurement from ``krc_host`` (latched for the remote's life, reported as
-``krc_source``) -- are dropped and counted (``foreign``), never answered and never read: another
+``krc_source``) -- are dropped and counted (``foreign``), never answered and never used: another
 local process cannot re-sync the integrator with a monitor-mode datagram of its own. Datagrams
 that do not decode are dropped and counted (``malformed``), never answered.
+
+A second source is a fault, never a silent switch: a foreign datagram that decodes as a valid
+measurement (``foreign_measurements``) means two KRCs, or a KRC and a replay, talk to this port.
+From it on, and until ``source_fault_hold_s`` (1 s) after the last such datagram, the remote holds
+the arm -- its own KRC is answered with no motion, as on a stale command -- and reports
+``command_mode`` false and ``source_fault`` naming both sources (the node logs it; the controller,
+which reads command_mode, holds the cell). This also covers a sender that came first and was
+latched in the real KRC's place: the real KRC's measurements are then the foreign ones, so the
+latched sender is served only until the real KRC speaks, and from then on the arm holds for as
+long as both send -- never served silently for life. (A guard against accidents, not a hostile
+process: one that spoofs the latched source's own address and port is not told apart.)
 
 The answer (FRI rules of shared/fri/FRI_LAYOUT.md):
 
@@ -33,7 +44,12 @@ The answer (FRI rules of shared/fri/FRI_LAYOUT.md):
   ``msr.intf.desired_cmd_sample_time`` (watchdog, clamps, <= dq_max * dt per cycle), once per
   measurement: a duplicated or overtaken one (send_seq_count not newer than the last) is answered
   with the same position again (the KRC ignores a second answer, so a second step would make the
-  next command jump two cycles' worth);
+  next command jump two cycles' worth). The declared cycle is checked against the arrival rate:
+  ``dt`` is at most ``CYCLE_TOLERANCE`` (1.2) x the measured cycle (a median of recent arrival
+  intervals per sequence step, kernel stamps; ``arrival_interval_s``), so a KRC declaring 100 ms
+  while sending every 2 ms gets 2.4 ms steps, not 0.18 rad ones (counted: ``cycle_time_capped``),
+  while one sending at its declared cycle, with jitter, is integrated as declared; before any
+  interval is known the guard holds;
 * flags JNTPOS|JNTSTIFF|JNTDAMP|JNTTRQ (0x35) for joint impedance, JNTPOS alone when the KRC
   reports FRI_CTRL_POSITION; latched while in command mode (flags may change only in MON);
   stiffness from the :class:`~vm_fri_mock.bridge.compliance.CompliancePolicy` (or nominal),
@@ -77,16 +93,26 @@ from vm_fri_mock.bridge.errors import BridgeConfigError, CommandRejectedError
 from vm_fri_mock.errors import FriCodecError
 from vm_msgs_py.realtime import make_thread_realtime
 from vm_fri_mock.fri import (DEFAULT_PORT, FRI_USER_SIZE, JNT_IMP_FLAGS, JNT_POS_FLAGS, LBR_MNJ, MSR_SIZE,
-                             CmdDatagram, FriControl, FriQuality, FriState, MsrDatagram, decode_msr, encode_cmd,
-                             next_seq)
+                             CmdDatagram, FriControl, FriQuality, FriState, Intf, MsrDatagram, decode_msr,
+                             encode_cmd, next_seq)
 
-__all__ = ['Cycle', 'FriRemote', 'KrlHandshake', 'RemoteConfig', 'RemoteStatus']
+__all__ = ['CYCLE_TOLERANCE', 'Cycle', 'FriRemote', 'KrlHandshake', 'RemoteConfig', 'RemoteStatus']
 
 _RING = 1024            # samples kept for latency / rate statistics
 # FRI cycles are 1..100 ms; anything else is not a cycle time. The datagram carries float32: its 0.1
 # is 0.10000000149, so the bound is compared in the datagram's own precision
 _MAX_DT_S = float(np.float32(0.1))
-_MAX_SEQ_GAP = 50       # measurements lost before the velocity estimate restarts
+_MAX_SEQ_GAP = 50       # measurements lost before the velocity and interval estimates restart
+_SPAN = 4               # measurements one arrival interval spans
+_INTERVALS = 11         # arrival intervals whose median is the measured cycle
+# [1] a declared cycle up to this x the measured one is integrated as declared (jitter, clock rates);
+# beyond it the measured one x this is
+CYCLE_TOLERANCE = 1.2
+MAX_SOURCE_FAULT_HOLD_S = 10.0    # [s]
+MAX_REQUEST_TIMEOUT_S = 30.0      # [s] the Stanford program needs 0.6 s and more; a KRC never minutes
+MAX_REARM_S = 5.0                 # [s]
+MAX_STIFFNESS = 5000.0            # [Nm/rad] the LWR's joint stiffness range is 0..5000
+MAX_DAMPING = 1.0                 # [1] normalised joint damping, 0..1
 _SO_TIMESTAMPNS = getattr(socket, 'SO_TIMESTAMPNS', 35)   # Linux; the socket module does not name it
 _TIMESPEC = struct.Struct('@qq')                          # struct timespec on 64-bit Linux
 _ANCILLARY_SIZE = socket.CMSG_SPACE(_TIMESPEC.size)
@@ -112,9 +138,9 @@ class KrlHandshake:
     scheme_value: int = 30            # 10 joint position, 30 joint impedance (the Stanford library's values)
 
     def __post_init__(self) -> None:
-        for name in ('request_timeout_s', 'rearm_s'):
-            if not 0.0 < getattr(self, name) < math.inf:
-                raise BridgeConfigError(f'krl.{name}', getattr(self, name), 'expected a finite time > 0 [s]')
+        for name, most in (('request_timeout_s', MAX_REQUEST_TIMEOUT_S), ('rearm_s', MAX_REARM_S)):
+            if not 0.0 < getattr(self, name) <= most:
+                raise BridgeConfigError(f'krl.{name}', getattr(self, name), f'expected 0 < time <= {most} [s]')
         if not 0 <= self.index < FRI_USER_SIZE:
             raise BridgeConfigError('krl.index', self.index, f'expected 0..{FRI_USER_SIZE - 1}')
         for name in ('command_value', 'monitor_value'):
@@ -151,25 +177,74 @@ class RemoteConfig:
     velocity_cutoff_hz: float = 0.0       # low-pass of the measured velocity [Hz]; 0: raw finite difference
     recv_timeout_s: float = 0.1           # how often the thread looks at its stop flag [s]
     realtime_priority: int = 0            # SCHED_FIFO priority of the FRI thread, 1..99; 0: normal scheduling
+    source_fault_hold_s: float = 1.0      # [s] the arm holds this long after a second source's last measurement
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
             raise BridgeConfigError('port', self.port, 'expected a UDP port 0..65535')
         if not 0 <= self.krc_port <= 65535:
             raise BridgeConfigError('krc_port', self.krc_port, 'expected a UDP port 0..65535 (0: latch the first)')
-        for name in ('jnt_stiffness', 'jnt_damping'):
+        for name, most, unit in (('jnt_stiffness', MAX_STIFFNESS, 'Nm/rad'), ('jnt_damping', MAX_DAMPING, '1')):
             v = _vector(name, getattr(self, name), LBR_MNJ)
-            if not (v >= 0.0).all():
-                raise BridgeConfigError(name, getattr(self, name), 'expected values >= 0')
+            if not ((v >= 0.0) & (v <= most)).all():
+                raise BridgeConfigError(name, getattr(self, name), f'expected 0 <= value <= {most} [{unit}]')
         if not 0.0 <= self.velocity_cutoff_hz < math.inf:
             raise BridgeConfigError('velocity_cutoff_hz', self.velocity_cutoff_hz, 'expected >= 0 [Hz]')
         if not 0.0 < self.recv_timeout_s <= 1.0:
             raise BridgeConfigError('recv_timeout_s', self.recv_timeout_s, 'expected 0 < t <= 1 [s]')
+        if not 0.0 < self.source_fault_hold_s <= MAX_SOURCE_FAULT_HOLD_S:
+            raise BridgeConfigError('source_fault_hold_s', self.source_fault_hold_s,
+                                    f'expected 0 < t <= {MAX_SOURCE_FAULT_HOLD_S} [s]')
         try:
             FriQuality(self.min_command_quality)
         except ValueError:
             raise BridgeConfigError('min_command_quality', self.min_command_quality,
                                     f'expected one of {[q.name for q in FriQuality]}') from None
+
+
+class _ArrivalInterval:
+    """The KRC's actual cycle [s]: a median of its recent arrival intervals, per sequence step.
+
+    Each interval spans _SPAN measurements (a late arrival and the early one after it cancel out)
+    and the median of the last _INTERVALS of them is taken (a stall, or the burst that catches up
+    after it, moves it by a place or two): a KRC sending at its declared cycle is never capped, even
+    with arrivals up to a cycle late, while one declaring 100 ms and sending every 2 ms is measured
+    at 2 ms within a dozen measurements. Lost measurements count by their sequence gap. None until
+    two measurements, and again after a gap of more than _MAX_SEQ_GAP or a stamp that did not
+    advance (a clock step).
+    """
+
+    __slots__ = ('_stamps_ns', '_seqs', '_count', '_per_step_ns', 'interval_s')
+
+    def __init__(self) -> None:
+        self._stamps_ns = [0] * (_SPAN + 1)    # the last _SPAN + 1 measurements taken, a ring
+        self._seqs = [0] * (_SPAN + 1)
+        self._count = 0                        # measurements taken since the last restart
+        self._per_step_ns = [0.0] * _INTERVALS   # [ns] the last intervals, a ring
+        self.interval_s: Optional[float] = None
+
+    def update(self, seq: int, stamp_ns: int) -> Optional[float]:
+        """Take measurement ``seq`` received at ``stamp_ns`` [ns]; return the estimate [s] (None: unknown)."""
+        c, ring = self._count, _SPAN + 1
+        if c:
+            last = (c - 1) % ring
+            gap = (seq - self._seqs[last]) & 0xFFFF
+            if gap == 0 or gap >= 0x8000:      # a duplicate or an overtaken one: no interval, no step
+                return self.interval_s
+            if gap > _MAX_SEQ_GAP or stamp_ns <= self._stamps_ns[last]:
+                c = 0                          # restart from this one
+        self._stamps_ns[c % ring], self._seqs[c % ring] = stamp_ns, seq
+        self._count = c + 1
+        if c == 0:
+            self.interval_s = None
+            return None
+        oldest = (c - min(c, _SPAN)) % ring
+        self._per_step_ns[(c - 1) % _INTERVALS] = \
+            (stamp_ns - self._stamps_ns[oldest]) / ((seq - self._seqs[oldest]) & 0xFFFF)
+        n = min(c, _INTERVALS)
+        window = self._per_step_ns if n == _INTERVALS else self._per_step_ns[:n]
+        self.interval_s = sorted(window)[(n - 1) // 2] * 1e-9    # the lower median: the shorter cycle
+        return self.interval_s
 
 
 @dataclass(slots=True)
@@ -181,8 +256,8 @@ class Cycle:
     q_cmd: np.ndarray             # commanded joint position sent [rad]
     stiffness: np.ndarray         # commanded joint stiffness sent [Nm/rad]
     dq_msr: Optional[np.ndarray]  # measured joint velocity [rad/s]; None until two measurements
-    command_mode: bool            # the KRC is in CMD and the remote commands (not mirroring)
-    changed: bool                 # state, quality, control, command request or compliance changed this cycle
+    command_mode: bool            # the KRC is in CMD and the remote commands (not mirroring, no source fault)
+    changed: bool                 # state, quality, control, command request, compliance or source fault changed
 
 
 @dataclass(frozen=True)
@@ -192,7 +267,7 @@ class RemoteStatus:
     state: Optional[FriState]
     quality: Optional[FriQuality]
     control: Optional[FriControl]
-    command_mode: bool
+    command_mode: bool                  # the KRC is in CMD and the remote integrates commands (no source fault)
     requesting_command: bool
     krl_ack: Optional[int]
     krl_int_data: Optional[tuple]
@@ -219,6 +294,12 @@ class RemoteStatus:
     malformed: int
     foreign: int
     krc_source: Optional[str]           # 'ip:port' the remote serves (None: none heard yet)
+    foreign_measurements: int           # foreign datagrams that decoded as measurements: a second source
+    foreign_source: Optional[str]       # 'ip:port' of the last of them (None: none so far)
+    source_faults: int                  # fault episodes so far (a second source sending, then quiet for the hold)
+    source_fault: str                   # '' or, while the arm holds for a second source, which two
+    arrival_interval_s: Optional[float]   # [s] measured cycle: median arrival interval per sequence step
+    cycle_time_capped: int              # measurements whose declared cycle exceeded the measured one
     socket_errors: int
     callback_errors: int
     rejected_commands: int
@@ -292,6 +373,12 @@ class FriRemote:
         self.measurements = self.answers = self.malformed = self.foreign = 0
         self.krc_source_port: Optional[int] = config.krc_port or None   # latched from the first measurement
         self.socket_errors = self.callback_errors = self.bad_cycle_time = 0
+        self.foreign_measurements = self.source_faults = 0
+        self._foreign_addr: Optional[tuple[str, int]] = None   # the last second source heard
+        self._fault_until_ns = 0         # [monotonic ns] the arm holds until then (a second source)
+        self._fault_hold_ns = int(config.source_fault_hold_s * 1e9)
+        self._interval = _ArrivalInterval()
+        self.cycle_time_capped = 0
         self.rejected_commands = 0       # written by the submitting thread only
         self.last_error = ''
         self._stop = threading.Event()
@@ -395,6 +482,7 @@ class FriRemote:
                 arrival_ns = wall_ns()
             if addr[0] != krc_ip or (krc_port is not None and addr[1] != krc_port):
                 self.foreign += 1
+                self._check_foreign(buf, addr)
                 continue
             try:
                 msr = decode_msr(buf)
@@ -431,17 +519,44 @@ class FriRemote:
                     self.callback_errors += 1
                     self.last_error = f'on_cycle: {type(err).__name__}: {err}'
 
+    def _check_foreign(self, buf: bytes, addr: tuple[str, int]) -> None:
+        """A foreign datagram that decodes as a measurement is a second KRC: hold the arm (module doc)."""
+        try:
+            decode_msr(buf)
+        except FriCodecError:
+            return                       # noise, not a second source: dropped and counted as foreign only
+        now_ns = time.monotonic_ns()
+        if now_ns >= self._fault_until_ns:   # a new episode
+            self.source_faults += 1
+            self.last_error = f'valid measurements from a second source {addr[0]}:{addr[1]}: the arm holds'
+        self.foreign_measurements += 1
+        self._foreign_addr = addr
+        self._fault_until_ns = now_ns + self._fault_hold_ns
+
+    def _step_dt(self, intf: Intf, seq: int, arrival_ns: int) -> float:
+        """The cycle [s] to integrate with: the declared one, at most CYCLE_TOLERANCE x the measured one."""
+        dt = intf.desired_cmd_sample_time
+        if not 0.0 < dt <= _MAX_DT_S:
+            dt = intf.desired_msr_sample_time if 0.0 < intf.desired_msr_sample_time <= _MAX_DT_S else 0.0
+            self.bad_cycle_time += 1
+        interval_s = self._interval.update(seq, arrival_ns)
+        if interval_s is None:
+            return 0.0                   # no measured cycle yet: hold rather than trust the declaration
+        most = CYCLE_TOLERANCE * interval_s
+        if dt > most:
+            self.cycle_time_capped += 1
+            return most
+        return dt
+
     def _answer(self, msr: MsrDatagram, mono_ns: int, arrival_ns: int) -> Cycle:
         """Fill self._cmd for ``msr``; return what the hook gets."""
         intf, data, cmd = msr.intf, msr.data, self._cmd
         state, quality, control = intf.state, intf.quality, msr.robot.control
         command_mode = state == FriState.CMD and msr.robot.power != 0
+        faulted = mono_ns < self._fault_until_ns     # a second source: hold, as on a stale command
         mirror = data.cmd_jnt_pos + data.cmd_jnt_pos_fri_offset
-        dt = intf.desired_cmd_sample_time
-        if not 0.0 < dt <= _MAX_DT_S:
-            dt = intf.desired_msr_sample_time if 0.0 < intf.desired_msr_sample_time <= _MAX_DT_S else 0.0
-            self.bad_cycle_time += 1
         guard, seq = self.guard, msr.head.send_seq_count
+        dt = self._step_dt(intf, seq, arrival_ns)
         if not command_mode:
             q_cmd = guard.sync(mirror)
             self._stepped_seq = seq
@@ -457,7 +572,7 @@ class FriRemote:
             self._stepped_seq = seq
             if guard.q is None:         # started while the KRC is already commanding: take over in place
                 guard.sync(mirror)
-            command = self._command
+            command = None if faulted else self._command
             if command is None:
                 q_cmd = guard.step(None, 0.0, dt)
             else:
@@ -479,8 +594,9 @@ class FriRemote:
         cmd.cmd.jnt_pos = q_cmd
         cmd.cmd.jnt_stiffness = stiffness
         comp = self.compliance       # a push's start and end go out at once: the controller acts on them
-        key = (state, quality, control, requesting, command_mode,
-               comp is not None and comp.compliant, comp is not None and comp.pushed)
+        commanding = command_mode and not faulted
+        key = (state, quality, control, requesting, commanding,
+               comp is not None and comp.compliant, comp is not None and comp.pushed, faulted)
         changed = key != self._key
         self._key = key
         self._requesting = requesting
@@ -488,7 +604,7 @@ class FriRemote:
         self._last_mono_ns = mono_ns
         # stamped at the datagram's arrival (the kernel's time, SO_TIMESTAMPNS), not when this thread
         # got to it: measurements the thread answers late, back to back, keep their true spacing
-        return Cycle(msr, arrival_ns, q_cmd, stiffness, self._velocity(msr), command_mode, changed)
+        return Cycle(msr, arrival_ns, q_cmd, stiffness, self._velocity(msr), commanding, changed)
 
     def _request(self, state: FriState, quality: FriQuality, mono_ns: int) -> bool:
         """Whether to ask KRL for command mode this cycle (see KrlHandshake for the retry rule)."""
@@ -547,10 +663,11 @@ class FriRemote:
         if msr is not None and guard.q is not None:
             tracking = float(np.max(np.abs(guard.q - (msr.data.cmd_jnt_pos + msr.data.cmd_jnt_pos_fri_offset))))
         stiffness = comp.stiffness if comp is not None else self._stiffness
+        faulted = time.monotonic_ns() < self._fault_until_ns
         return RemoteStatus(
             state=intf.state if intf else None, quality=intf.quality if intf else None,
             control=msr.robot.control if msr is not None else None,
-            command_mode=bool(self._key and self._key[4]), requesting_command=self._requesting,
+            command_mode=bool(self._key and self._key[4]) and not faulted, requesting_command=self._requesting,
             krl_ack=int(msr.krl.int_data[self.config.handshake.index]) if msr is not None else None,
             krl_int_data=tuple(msr.krl.int_data.tolist()) if msr is not None else None,
             krl_bool_data=msr.krl.bool_data if msr is not None else None,
@@ -570,8 +687,11 @@ class FriRemote:
             answer_latency_median_us=float(lat[n // 2]) if n else None,
             answer_latency_p99_us=float(lat[min(n - 1, int(0.99 * n))]) if n else None,
             measurements=self.measurements, answers=self.answers, malformed=self.malformed,
-            foreign=self.foreign, krc_source=None if self.krc_source_port is None else
-            f'{self._krc_ip}:{self.krc_source_port}', socket_errors=self.socket_errors, callback_errors=self.callback_errors,
+            foreign=self.foreign, krc_source=self._krc_source(),
+            foreign_measurements=self.foreign_measurements, foreign_source=self._foreign_source(),
+            source_faults=self.source_faults, source_fault=self._source_fault() if faulted else '',
+            arrival_interval_s=self._interval.interval_s, cycle_time_capped=self.cycle_time_capped,
+            socket_errors=self.socket_errors, callback_errors=self.callback_errors,
             rejected_commands=self.rejected_commands, bad_cycle_time=self.bad_cycle_time,
             watchdog_holding=guard.holding, watchdog_cycles=guard.watchdog_cycles,
             watchdog_trips=guard.watchdog_trips, velocity_clamped_cycles=guard.velocity_clamped_cycles,
@@ -582,3 +702,15 @@ class FriRemote:
             max_tracking_error_rad=tracking,
             commanded_position=None if guard.q is None else tuple(float(x) for x in guard.q),
             last_error=self.last_error)
+
+    def _krc_source(self) -> Optional[str]:
+        return None if self.krc_source_port is None else f'{self._krc_ip}:{self.krc_source_port}'
+
+    def _foreign_source(self) -> Optional[str]:
+        addr = self._foreign_addr
+        return None if addr is None else f'{addr[0]}:{addr[1]}'
+
+    def _source_fault(self) -> str:
+        served = self._krc_source() or f'{self._krc_ip} (no measurement yet)'
+        return (f'two FRI sources: serving {served}, valid measurements also from {self._foreign_source()}; '
+                f'the arm holds until {self.config.source_fault_hold_s:g} s after the second one stops')
