@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from vm_control.scenario import load_scenario
+from vm_control.method.scenario import load_scenario
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 SCENARIO = REPO / 'config' / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'

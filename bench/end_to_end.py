@@ -82,8 +82,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vm_control.launch_spec import apply_sets, node_command, read_launch
-from vm_control.scenario import load_scenario
+from vm_control.tools.launch_spec import apply_sets, node_command, read_launch
+from vm_control.method.scenario import load_scenario
 from vm_fri_mock.fri import (CMD_DATAGRAM_ID, CMD_SIZE, LBR_MNJ, FriControl, FriQuality, FriState, MsrDatagram,
                              decode_cmd, decode_msr, encode_msr)
 from vm_msgs_py.realtime import make_thread_realtime

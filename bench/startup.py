@@ -34,7 +34,7 @@ _STOPS = re.compile(r'safety stops: (\d+)')
 
 
 def run_once(bag: pathlib.Path, seconds: float, sets: list[str]) -> dict:
-    from vm_control.run_data_bag import run_from_bag
+    from vm_control.metrics.run_data_bag import run_from_bag
     cmd = [str(REPO / '.venv' / 'bin' / 'vm-launch'), str(SCENARIO), '--duration', f'{seconds:g}', '--record', str(bag)]
     cmd += [arg for s in sets for arg in ('--set', s)]
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
@@ -63,7 +63,7 @@ def main() -> int:
     args = ap.parse_args()
     base = args.keep or pathlib.Path(tempfile.mkdtemp(prefix='vm-startup-'))
     base.mkdir(parents=True, exist_ok=True)
-    from vm_control.controller_setup import DISCOVERY_SETTLE_S
+    from vm_control.nodes.controller_setup import DISCOVERY_SETTLE_S
     variants = {f'settle {DISCOVERY_SETTLE_S:g} s (default)': [],
                 'settle 0 s': ['vm_controller.discovery_settle_s:=0.0']}
     results: dict[str, list[dict]] = {name: [] for name in variants}

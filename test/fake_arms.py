@@ -22,8 +22,10 @@ from vm_msgs_py.topics import qos_profile, topic_name, topic_spec
 
 
 class FakeArm(Node):
+    """An arm behind its FRI bridge: named as the bridge is, the producer the controller serves."""
+
     def __init__(self, namespace: str, joint_names, q0: np.ndarray, rate_hz: float = 500.0, **kwargs) -> None:
-        super().__init__('fake_arm', namespace=namespace, **kwargs)
+        super().__init__('fri_bridge', namespace=namespace, **kwargs)
         self.names = list(joint_names)
         self.q = np.array(q0, dtype=float)
         self.dq = np.zeros_like(self.q)
@@ -77,7 +79,7 @@ class FakeBase(Node):
     """Odometry at 100 Hz of a scenario's mobile base motion (odom frame = world)."""
 
     def __init__(self, mobile_base, rate_hz: float = 100.0, **kwargs) -> None:
-        super().__init__('fake_base', **kwargs)
+        super().__init__('base_mock', **kwargs)
         self.mobile_base = mobile_base
         self.t0 = time.monotonic()
         self.pub = self.create_publisher(Odometry, topic_name('base_odom'), qos_profile(topic_spec('base_odom').qos_kind))

@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from conftest import CONFIG
-from vm_control import launch_spec
+from vm_control.tools import launch_spec
 from vm_msgs_py.topics import qos_profile, topic_name
 
 SCENARIOS = {name: CONFIG / 'scenarios' / f'{name}.yaml'
@@ -33,7 +33,7 @@ ARMS = ('arm1', 'arm2')
 NODE_CLASSES = {'vm-fri-mock': 'vm_fri_mock.krc_mock_node:KrcMockNode',
                 'vm-fri-bridge': 'vm_fri_mock.fri_bridge_node:FriBridgeNode',
                 'vm-base-mock': 'vm_fri_mock.base_mock_node:BaseMockNode',
-                'vm-controller': 'vm_control.controller_node:ControllerNode'}
+                'vm-controller': 'vm_control.nodes.controller_node:ControllerNode'}
 # /vm_controller/errors: CONTROLLER_ERROR_FIELDS
 (TASK, CLOSURE_M, CLOSURE_RAD, SIGMA, DAMPING, STEP_S, STOPS, REJECTED, TRAJECTORY_S, BRIDGED, STALE, STAMP1,
  STAMP2, COMMANDS) = range(14)

@@ -209,7 +209,7 @@ def run_and_watch(cmd: list[str], ready) -> tuple[dict[int, tuple[int, int]], st
 def vm_launch_command() -> list[str]:
     """vm-launch of this venv (the console script beside the interpreter), else python -m."""
     script = pathlib.Path(sys.executable).parent / 'vm-launch'
-    return [str(script)] if script.is_file() else [sys.executable, '-m', 'vm_control.launcher']
+    return [str(script)] if script.is_file() else [sys.executable, '-m', 'vm_control.tools.launcher']
 
 
 @pytest.fixture

@@ -480,7 +480,8 @@ def test_node_holds_at_start_until_enabled_moves_with_the_heartbeat_and_rests_wi
     enable_pub = probe.create_publisher(Bool, '/base/motion_enable', qos_profile('latest'))
     node = add(BaseMockNode(context=ctx, parameter_overrides=_params(**{
         'mode': 'circle', 'start.x': START[0], 'start.y': START[1], 'start.theta': START[2],
-        'circle.radius': 0.1, 'circle.period_s': 20.0, 'circle.ramp_s': 2.0, 'cmd_vel.timeout_s': 0.2})))
+        'circle.radius': 0.1, 'circle.period_s': 20.0, 'circle.ramp_s': 2.0, 'cmd_vel.timeout_s': 0.2,
+        'producers.motion_enable': '/probe'})))     # the probe stands in for the controller
     wait_for(lambda: cmd_pub.get_subscription_count() >= 1 and enable_pub.get_subscription_count() >= 1
              and len(got) >= 5, description='discovery, odometry')
     cmd = Twist()
@@ -553,3 +554,41 @@ def check_param_file(ctx, make, file: str, node_key: str, overrides=(), **kwargs
 def test_param_file_holds_exactly_the_node_defaults(ros):
     from vm_fri_mock.base_mock_node import BaseMockNode
     check_param_file(ros[0], BaseMockNode, 'base_mock.yaml', 'base_mock')
+
+
+def test_node_refuses_a_second_heartbeat_producer_and_holds(ros):
+    """A second node beside the controller on /base/motion_enable (a stray launch, a replay): every
+    enable is refused and counted, the base holds and the log names both producers; alone again, it
+    moves again."""
+    from rclpy.node import Node
+    from std_msgs.msg import Bool
+    from vm_fri_mock.base_mock_node import BaseMockNode
+    from vm_msgs_py.topics import qos_profile
+
+    ctx, add = ros
+    controller = add(Node('vm_controller', context=ctx))
+    stray = add(Node('player', context=ctx))
+    enable_pub = controller.create_publisher(Bool, '/base/motion_enable', qos_profile('latest'))
+    node = add(BaseMockNode(context=ctx, parameter_overrides=_params(**{
+        'mode': 'circle', 'circle.radius': 0.1, 'circle.period_s': 20.0, 'circle.ramp_s': 0.5})))
+    wait_for(lambda: enable_pub.get_subscription_count() >= 1, description='discovery')
+
+    def beat(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            enable_pub.publish(Bool(data=True))
+            time.sleep(0.02)
+
+    beat(1.0)
+    assert node.base.started and not node.base.held
+    stray_pub = stray.create_publisher(Bool, '/base/motion_enable', qos_profile('latest'))
+    wait_for(lambda: node.enable_check.subscription.get_publisher_count() == 2, description='the stray matched')
+    refused = node.enable_check.refused
+    beat(1.0)                                           # the controller goes on: refused all the same
+    assert node.enable_check.refused >= refused + 25 and node.base.held
+    assert '2 producers on /base/motion_enable' in node.enable_check.check()
+    assert '/vm_controller' in node.enable_check.check() and '/player' in node.enable_check.check()
+    stray.destroy_publisher(stray_pub)
+    wait_for(lambda: node.enable_check.subscription.get_publisher_count() == 1, description='the stray gone')
+    beat(1.0)
+    assert not node.base.held

@@ -1,4 +1,4 @@
-"""vm_control.controller on the paper's simulation scenario: start finds q0 from the measured
+"""vm_control.method.controller on the paper's simulation scenario: start finds q0 from the measured
 configuration, ideal tracking keeps the chain closed and the task on its reference, a push on arm 1
 is corrected, and misuse is refused."""
 
@@ -9,10 +9,10 @@ import pytest
 from conftest import CONFIG
 from vm_description.ramps import quintic
 
-from vm_control.controller import Gains, VmController
+from vm_control.method.controller import Gains, VmController
 from vm_control.errors import ConfigError
-from vm_control.scenario import Scenario, load_scenario
-from vm_control.trajectories import Phase, PhasedMotion
+from vm_control.method.scenario import Scenario, load_scenario
+from vm_control.method.trajectories import Phase, PhasedMotion
 
 SIM = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
 

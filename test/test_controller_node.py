@@ -19,9 +19,9 @@ from std_msgs.msg import Float64MultiArray
 from conftest import CONFIG
 from fake_arms import FakeArm, FakeBase
 from node_fixtures import fifo_allowed, run_and_watch
-from vm_control.controller_node import GIL_SWITCH_INTERVAL_S, TICKS_THREAD, ControllerNode
+from vm_control.nodes.controller_node import GIL_SWITCH_INTERVAL_S, TICKS_THREAD, ControllerNode
 from vm_control.errors import ConfigError
-from vm_control.scenario import load_scenario
+from vm_control.method.scenario import load_scenario
 from vm_msgs_py.conversions import msg_to_float64_array
 from vm_msgs_py.topics import qos_profile, topic_name, topic_spec
 
@@ -361,7 +361,7 @@ def test_state_messages_are_what_the_conversions_build():
     from geometry_msgs.msg import PoseStamped
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
-    from vm_control.controller_node import _StateMessages
+    from vm_control.nodes.controller_node import _StateMessages
     from vm_msgs_py.conversions import arrays_to_joint_state, float64_array_to_msg, matrix_to_pose_stamped
     from vm_msgs_py.topics import CONTROLLER_ERROR_FIELDS
     names = ['x', 'y', 'z']

@@ -246,7 +246,10 @@ def test_quaternion_yaw_is_the_heading_of_its_rotation(v):
     x, y, z, w = v
     R = cv.quaternion_to_rotation(x, y, z, w)
     yaw = cv.quaternion_yaw(Quaternion(x=x, y=y, z=z, w=w))
-    assert math.isclose(yaw, math.atan2(R[1, 0], R[0, 0]), abs_tol=1e-9) or abs(R[0, 0]) + abs(R[1, 0]) < 1e-9
+    # the heading points along the x axis's projection on the floor (parallel and not opposite to it); an
+    # angle comparison would be ill-conditioned for an x axis almost vertical, where atan2 of ~1e-9 is noise
+    c, s = math.cos(yaw), math.sin(yaw)
+    assert abs(c * R[1, 0] - s * R[0, 0]) < 1e-12 and c * R[0, 0] + s * R[1, 0] > -1e-12
 
 
 def test_quaternion_yaw_of_planar_turns_and_nan():

@@ -1,11 +1,11 @@
-"""vm_control.frames: the quaternion orientation error against pinocchio's quaternions, near pi as well."""
+"""vm_control.method.frames: the quaternion orientation error against pinocchio's quaternions, near pi as well."""
 
 from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
 
-from vm_control.frames import orientation_error
+from vm_control.method.frames import orientation_error
 
 
 def quaternion_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:

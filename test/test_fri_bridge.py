@@ -468,7 +468,8 @@ def test_node_publishes_states_and_takes_commands(ros):
     ctx, add = ros
     bridge = add(FriBridgeNode(context=ctx, namespace='/arm1', parameter_overrides=[
         Parameter('port', value=0), Parameter('command_timeout_s', value=0.2),
-        Parameter('status_rate_hz', value=20.0)]))
+        Parameter('status_rate_hz', value=20.0),
+        Parameter('producers.commands', value='/probe')]))   # the probe stands in for the controller
     probe = add(Node('probe', context=ctx))
     got = {'js': [], 'ext': [], 'w': [], 'st': []}
     probe.create_subscription(JointState, '/arm1/joint_states', got['js'].append, qos_profile('latest', 100))

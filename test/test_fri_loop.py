@@ -464,7 +464,8 @@ def test_the_two_node_processes_run_the_loop(ros_context, spin_nodes):
     q_init = '[' + ', '.join(f'{q:.3f}' for q in Q_INIT) + ']'
     bridge = subprocess.Popen(
         [str(BIN / 'vm-fri-bridge'), '--ros-args', '-r', '__ns:=/arm1', '-p', f'port:={bridge_port}',
-         '-p', f'krc_port:={krc_port}', '-p', f'command_timeout_s:={COMMAND_TIMEOUT_S}'],
+         '-p', f'krc_port:={krc_port}', '-p', f'command_timeout_s:={COMMAND_TIMEOUT_S}',
+         '-p', 'producers.commands:=/fri_loop_probe'],          # the probe stands in for the controller
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     mock = None
     try:

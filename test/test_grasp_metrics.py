@@ -1,4 +1,4 @@
-"""The grasp error at every recorded joint state (vm_control.grasp_metrics), from real MCAP bags."""
+"""The grasp error at every recorded joint state (vm_control.metrics.grasp_metrics), from real MCAP bags."""
 
 from __future__ import annotations
 
@@ -10,14 +10,14 @@ import pytest
 from rclpy.serialization import serialize_message
 
 from conftest import CONFIG
-from vm_control import grasp_metrics as gm
-from vm_control import plots
+from vm_control.metrics import grasp_metrics as gm
+from vm_control.view import plots
 from vm_control.bag import BagWriter
-from vm_control.frames import inverse, planar_pose
-from vm_control.run_data import RunData, Series
-from vm_control.run_data_bag import run_from_bag
-from vm_control.scenario import close_chain, load_scenario
-from vm_control.sim_cli import main as vm_sim
+from vm_control.method.frames import inverse, planar_pose
+from vm_control.metrics.run_data import RunData, Series
+from vm_control.metrics.run_data_bag import run_from_bag
+from vm_control.method.scenario import close_chain, load_scenario
+from vm_control.tools.sim_cli import main as vm_sim
 from vm_msgs_py.conversions import (arrays_to_joint_state, float64_array_to_msg, matrix_to_pose_stamped,
                                     se3_twist_to_odometry)
 from vm_msgs_py.schemas import trim_cdr

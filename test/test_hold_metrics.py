@@ -9,11 +9,11 @@ import pytest
 import yaml
 
 from conftest import CONFIG
-from vm_control import plots
-from vm_control.hold_metrics import hold_metrics, tool_distance
-from vm_control.run_data import RunData
-from vm_control.scenario import load_scenario
-from vm_control.sim_cli import main as vm_sim
+from vm_control.view import plots
+from vm_control.metrics.hold_metrics import hold_metrics, tool_distance
+from vm_control.metrics.run_data import RunData
+from vm_control.method.scenario import load_scenario
+from vm_control.tools.sim_cli import main as vm_sim
 
 EXP2 = CONFIG / 'scenarios' / 'exp2_dual_lwr_hold.yaml'
 PUSH_M = 0.002          # [m] arm 2's flange moved away from arm 1 during part of the hold

@@ -1,4 +1,4 @@
-"""vm_control.ik: the weighted generalised inverse against its closed form and its minimum-norm property,
+"""vm_control.method.ik: the weighted generalised inverse against its closed form and its minimum-norm property,
 the null space, damping through a singularity, joint bounds (SNS) and the two priorities."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vm_control.ik import (DampingSettings, ExtendedJacobianIk, SigmaMin, damped_pinv, damped_solve, damping_for,
+from vm_control.method.ik import (DampingSettings, ExtendedJacobianIk, SigmaMin, damped_pinv, damped_solve, damping_for,
                            eigenvalues_exceed, gram_damping, smallest_singular_value)
 
 P, N_TASK, N_CLOSURE = 17, 3, 6         # the size of the paper's LWR + PA10 virtual robot

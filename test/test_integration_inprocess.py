@@ -33,7 +33,7 @@ import yaml
 from integration_support import (CLOSURE_M, CLOSURE_RAD, REJECTED, STOPS, TASK, Probe, build_node,
                                  free_udp_ports, load_spec, outside, port_sets, rms, stall_windows)
 from node_fixtures import WaitTimeout, wait_for
-from vm_control.scenario import load_scenario
+from vm_control.method.scenario import load_scenario
 
 # vm_controller.realtime_priority 0: in one process its SCHED_FIFO tick thread would keep the GIL from
 # the executor thread that serves the probe (the suite gives the controller a process of its own)

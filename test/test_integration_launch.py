@@ -25,9 +25,9 @@ from rosbags.typesys import Stores, get_typestore
 from integration_support import (CLOSURE_M, CLOSURE_RAD, SCENARIOS, STAMP1, STAMP2, STOPS, TASK, TRAJECTORY_S, Probe,
                                  cli_sets, free_udp_ports, port_sets, rms)
 from node_fixtures import LAUNCH_TIMEOUT_MARGIN_S, vm_launch_command, wait_for
-from vm_control import launch_spec
-from vm_control.frames import orientation_error
-from vm_control.scenario import load_scenario
+from vm_control.tools import launch_spec
+from vm_control.method.frames import orientation_error
+from vm_control.method.scenario import load_scenario
 from vm_msgs_py.conversions import quaternion_to_rotation
 from vm_msgs_py.topics import topic_name, topic_spec
 
@@ -171,7 +171,9 @@ def test_replayed_inputs_drive_a_fresh_controller(launched, ros_context, spin_no
     probe = Probe(ros_context, joints=(), status=())
     spin_nodes(probe, executor='events')
     controller_cmd = [launch_spec.resolve_executable('vm_control', 'vm-controller'), '--ros-args',
-                      '-p', f'scenario_file:={SCENARIOS[SCENARIO]}', '-p', 'use_sim_time:=true']   # the bag's time
+                      '-p', f'scenario_file:={SCENARIOS[SCENARIO]}', '-p', 'use_sim_time:=true',   # the bag's time
+                      # the player stands in for the bridges and the base: named as their inputs' producer
+                      *(arg for key in ('arm1', 'arm2', 'base') for arg in ('-p', f'producers.{key}:=/player'))]
     log = open(tmp_path / 'vm_controller.log', 'w')
     ctrl = subprocess.Popen(controller_cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     play = None

@@ -8,9 +8,10 @@ disturbed from a probe node in this process.
   loss (its state older than the loss threshold, 50 ms);
 * the controller dies (SIGKILL) -> both bridges hold position within their watchdog timeout
   (command_timeout_s, 50 ms) plus slack: the mock's arms stop moving;
-* NaN joint states injected on /arm1/joint_states (among the bridge's good ones) -> each one taken holds
-  both arms (a safety stop, counted with the rejection), no command is non-finite or faster than before,
-  and control comes back with a smooth fade-in.
+* a stray node sends NaN joint states on /arm1/joint_states (among the bridge's good ones) -> a second
+  producer: both arms held while it is there, what was taken counted, both producers named in the log,
+  and control comes back with a smooth fade-in when it is gone (NaN from the producer itself:
+  test_controller_node).
 
 What the bridges receive is observed on their command topics (the probe subscribes to the same
 topics); the arms' motion in the mock's ground truth (/<arm>/fri_mock/true_joint_states). Counts of
@@ -52,6 +53,8 @@ RESUME_RAMP_S = 0.5       # [s] the controller's default resume_ramp_s
 NAN_STATES = 60           # injected, one every 5 ms
 STALL_S = 3 * 0.002       # [s] commands further apart than 3 controller periods: the machine stalled
 UNDER_WAY_RAD_S = 0.01    # [rad/s] arm 2's commands at wool-winding speed (0.04-0.09 rad/s typical)
+ARMS = ('arm1', 'arm2')
+HELD_RAD = 1e-3           # [rad] a held arm settles on its impedance: a joint of it moves less than this
 
 pytestmark = pytest.mark.slow      # seconds of real motion per test (still in the default run)
 
@@ -202,13 +205,20 @@ def test_losing_the_controller_holds_both_arms_within_the_watchdog_timeout(suite
     assert procs.running('arm1/fri_bridge') and procs.running('arm2/fri_bridge') and procs.running('fri_mock')
 
 
-def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(suite, ros_context, spin_nodes):
-    _, probe = suite
+def test_a_stray_node_sending_nan_states_holds_the_cell_is_named_and_control_fades_back_in(suite, ros_context,
+                                                                                       spin_nodes):
+    """A stray node publishes NaN joint states on /arm1/joint_states beside the bridge: a second producer
+    of the arm's state. From the moment the controller's reader has it, both arms are held (every command
+    exactly zero) for as long as it is there, whatever it or the bridge sends; what the controller took
+    meanwhile is refused and counted; the log names both producers; once it is gone, control fades back in."""
+    procs, probe = suite
+    _, rows = probe.series('errors')
+    rejected_before, stops_before = rows[-1, REJECTED], rows[-1, STOPS]
+    _, dq_before = probe.series('commands', 'arm2', since=time.monotonic() - 1.0)
+    speed_before = float(np.percentile(np.abs(dq_before).max(axis=1), 90))   # [rad/s]
     injector = Node('nan_injector', context=ros_context)
     pub = injector.create_publisher(JointState, topic_name('joint_states', 'arm1'), qos_profile('latest'))
     spin_nodes(injector, executor='events')
-    wait_for(lambda: pub.get_subscription_count() >= 2, 20.0,      # the probe's and the controller's
-             description='the controller to match the injector')
     _, q = probe.series('joints', 'arm1')
     bad = q[-1].copy()
     bad[2] = math.nan
@@ -218,75 +228,75 @@ def test_nan_joint_states_move_nothing_are_counted_and_control_fades_back_in(sui
         pub.publish(arrays_to_joint_state(names, bad, stamp_ns=injector.get_clock().now().nanoseconds,
                                           check_finite=False))
 
-    # The injector's writer matching the controller's reader does not mean the reader has matched the
-    # writer yet (Fast DDS matches each side when it hears of the other: CI saw the first NaN state taken
-    # 1.9 s after the writer had matched). So first one NaN state, repeated until the controller counts
-    # it: from then on it hears the injector, and the burst's timing is the controller's, not discovery's.
-    rejected_at_match = probe.errors[-1][1][REJECTED]
-
-    def heard() -> bool:
-        if probe.errors[-1][1][REJECTED] > rejected_at_match:
-            return True
+    def held() -> bool:      # the controller's reader matches the stray writer when discovery says so
         publish_nan()
-        return False
+        return not probe.moving('arm1', 0.0) and not probe.moving('arm2', 0.0) \
+            and '2 producers on /arm1/joint_states' in procs.log('vm_controller')
 
-    wait_for(heard, 20.0, interval_s=0.05, description='the controller to hear the injector (a NaN state counted)')
-    wait_for(lambda: under_way(probe), 20.0, description='arm 2 under way again after the NaN state')
-    time.sleep(RESUME_RAMP_S + 0.5)
-    _, rows = probe.series('errors')
-    rejected_before, stops_before = rows[-1, REJECTED], rows[-1, STOPS]
-    _, dq_before = probe.series('commands', 'arm2', since=time.monotonic() - 1.0)
-    speed_before = float(np.percentile(np.abs(dq_before).max(axis=1), 90))   # [rad/s] (fade-ins after stops)
-    peak_before = float(np.abs(dq_before).max())
-    t_first = time.monotonic()
+    wait_for(held, 20.0, interval_s=0.005, description='both arms held once the controller has the stray')
+    t_held = time.monotonic()
     for _ in range(NAN_STATES):                            # ~0.3 s of NaN states among the bridge's good ones
         publish_nan()
         time.sleep(0.005)
     t_last = time.monotonic()
+    injector.destroy_publisher(pub)
     wait_for(lambda: probe.moving('arm2', 0.3 * speed_before), 20.0, description='commands to come back')
     time.sleep(RESUME_RAMP_S + 0.5)
-    wait_for(lambda: probe.errors[-1][1][REJECTED] > rejected_before, 10.0, description='the rejection counted')
+    wait_for(lambda: probe.errors[-1][1][REJECTED] > rejected_before, 10.0, description='the refusals counted')
 
-    t, dq = probe.series('commands', 'arm2', since=t_first)
+    t, dq = probe.series('commands', 'arm2', since=t_held)
     speed = np.abs(dq).max(axis=1)
-    noticed = t[np.flatnonzero(speed == 0.0)[0]]             # the first hold (a NaN arrived, or a stale stop)
-    assert noticed <= t_first + 0.5, 'no hold within 0.5 s of the first NaN state'
-    during = (t >= noticed) & (t <= t_last)
-    # the fade-in that brought control back: from the last hold before the commands first reached 30 % of
-    # their speed after the burst (the last NaN taken, or a stall's safety stop that came after it)
+    t1, dq1 = probe.series('commands', 'arm1', since=t_held)
+    during = t <= t_last
     back = int(np.flatnonzero((t > t_last) & (speed >= 0.3 * speed_before))[0])
     first = int(np.flatnonzero(speed[:back] == 0.0)[-1]) + 1
     ramp = speed[first:first + int(RESUME_RAMP_S * 500)]
-    # steps between successive commands of the fade-in, but for drops to zero (a safety stop may hold it)
-    # and for those across or just after a silence of the command or joint-state streams (a stall of this
-    # machine: the arms' state moved on meanwhile, and the controller answers the new state -- measured,
-    # steps of up to 0.026 rad/s there -- which is not a step of the fade-in)
     fade, t_fade = dq[first:first + len(ramp)], t[first:first + len(ramp)]
     clear = nonzero(fade[1:]) & (np.diff(t_fade) <= STALL_S) & ~after_state_gaps(probe, t_fade[1:])
     steps = np.abs(np.diff(fade, axis=0)).max(axis=1)[clear]
     rows = probe.errors[-1][1]
-    print(f'\n[NaN] {NAN_STATES} NaN states in {t_last - t_first:.2f} s, first hold after {noticed - t_first:.3f} s; '
-          f'arm-2 commands from then on: {int(during.sum())}, '
-          f'{int((speed[during] == 0.0).sum())} exactly zero, max {speed[during].max():.3g} rad/s '
-          f'(before: {speed_before:.3g}); rejected {rejected_before:g} -> {rows[REJECTED]:g}, safety stops '
-          f'{rows[STOPS]:g}; fade-in: first moving command {speed[first]:.3g} rad/s, largest step '
-          f'{steps.max() if steps.size else math.nan:.3g} rad/s '
-          f'({int((steps >= 0.02).sum())} of {steps.size} >= 0.02), '
-          f'after {RESUME_RAMP_S} s {ramp[-1]:.3g} rad/s')
-    assert during.sum() > 10 and (speed[during] == 0.0).any()
+    log = procs.log('vm_controller')
+    print(f'\n[stray NaN producer] held {int(during.sum())} arm-2 commands while it was there, max '
+          f'{speed[during].max():.3g} rad/s; rejected {rejected_before:g} -> {rows[REJECTED]:g}, stops '
+          f'{stops_before:g} -> {rows[STOPS]:g}; fade-in: first moving command {speed[first]:.3g} rad/s, largest '
+          f'step {steps.max() if steps.size else math.nan:.3g} rad/s')
+    assert during.sum() > 10 and (speed[during] == 0.0).all(), 'an arm-2 command moved while the stray was there'
+    assert (dq1[t1 <= t_last] == 0.0).all(), 'an arm-1 command moved meanwhile'
     assert np.isfinite(dq).all(), 'a non-finite command'
-    # every NaN state the controller takes is refused and counted, no good one is, and the refusals hold
-    # both arms (a safety stop; several NaN states taken at one tick, as on a busy machine, are one stop)
-    rejected, stops = rows[REJECTED] - rejected_before, rows[STOPS] - stops_before
-    assert 1 <= rejected <= NAN_STATES and stops >= 1, f'{rejected:g} NaN states rejected, {stops:g} stops'
-    # between NaN states the bridge's good ones fade the commands in again from zero; how far they get
-    # depends on this machine's gaps between NaN states (up to ~0.1 s): never beyond the speed before
-    assert speed[during].max() <= 1.5 * peak_before, 'a command moved faster while states were NaN'
-    # a fade-in that jumps shows at its start (speed[first]) or as a large step (0.02 rad/s: the largest
-    # measured since the FRI answer got a process of its own is 0.0030, with a core busy too). The fade's
-    # per-tick law (at most one period per tick) is test_supervisor's.
+    assert rows[REJECTED] > rejected_before and rows[STOPS] >= stops_before + 1
+    assert '2 producers on /arm1/joint_states' in log and '/arm1/fri_bridge (endpoint' in log \
+        and '/nan_injector (endpoint' in log, log[-3000:]
     assert steps.size >= 0.5 * len(fade), f'only {steps.size} of {len(fade)} fade-in steps outside stalls'
     large = steps[steps >= 0.02]
     assert speed[first] < 0.05 * speed_before and large.size == 0, f'no smooth fade-in: large steps {large}'
-    _, q_truth = probe.series('truth', 'arm1', since=t_first - 0.5)
+    _, q_truth = probe.series('truth', 'arm1', since=t_held)
     assert np.isfinite(q_truth).all()
+
+
+def test_a_second_controller_on_the_domain_moves_nothing_and_both_bridges_name_it(suite, tmp_path):
+    """A second vm-controller of the same scenario on the same domain (a second launch, a stray start):
+    both bridges see two producers of their commands, refuse every command and hold; the first
+    controller holds the other arm as their status says; nothing moves until the second is gone."""
+    procs, probe = suite
+    second = SuiteProcesses(procs.spec, tmp_path / 'second')
+    (tmp_path / 'second').mkdir()
+    second.start('vm_controller')
+    try:
+        wait_for(lambda: all(probe.status[a].get('producer_fault', '').startswith('2 producers') for a in ARMS),
+                 30.0, description='both bridges to name two producers of their commands')
+        t_fault = time.monotonic()
+        time.sleep(1.5)
+        moved = {arm: motion_after(probe, arm, t_fault + 0.2, window_s=1.0) for arm in ARMS}
+        refused = {arm: int(probe.status[arm]['foreign_commands']) for arm in ARMS}
+        command_mode = {arm: probe.status[arm]['command_mode'] for arm in ARMS}
+    finally:
+        second.close()
+    wait_for(lambda: all(probe.status[a].get('producer_fault', 'x') == '' for a in ARMS), 30.0,
+             description='the bridges to serve the first controller alone again')
+    wait_for(lambda: probe.moving('arm1') and probe.moving('arm2'), 30.0, description='the first cell moving again')
+    print(f'\n[second controller] joint motion while both were there: {moved} rad; commands refused: {refused}')
+    for arm in ARMS:
+        log = procs.log(f'{arm}/fri_bridge')
+        assert f'2 producers on /{arm}/velocity_controller/commands: /vm_controller (endpoint' in log, log[-2000:]
+        assert moved[arm] < HELD_RAD, f'{arm} moved {moved[arm]:.2g} rad while two controllers were there'
+        assert refused[arm] > 100 and command_mode[arm] == 'false'

@@ -20,7 +20,8 @@ import yaml
 
 from conftest import CONFIG, REPO
 from node_fixtures import vm_launch_command, wait_for
-from vm_control import launch_spec, launcher
+from vm_control.tools import launch_spec
+from vm_control.tools import launcher
 from vm_control.errors import ConfigError
 
 HELPERS = pathlib.Path(__file__).resolve().parent / 'helpers'

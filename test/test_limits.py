@@ -1,4 +1,4 @@
-"""vm_control.limits: velocity bounds that taper to zero at the position limits, the null-space push out
+"""vm_control.method.limits: velocity bounds that taper to zero at the position limits, the null-space push out
 of the margins, the violation count, infinite limits and bad margins."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vm_control.limits import JointLimits
+from vm_control.method.limits import JointLimits
 
 HYPOTHESIS = settings(database=None, derandomize=True, deadline=None, max_examples=200)
 

@@ -1,4 +1,4 @@
-"""vm_control.mechanism: the virtual mechanism's fk against hand-written matrix products, its Jacobian
+"""vm_control.method.mechanism: the virtual mechanism's fk against hand-written matrix products, its Jacobian
 against finite differences, the task maps, the inverse, URDF loading and every failure mode."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 from vm_description.frames import pose
 
 from vm_control.errors import ConfigError, ConfigurationError
-from vm_control.mechanism import MechanismJoint, VirtualMechanism
+from vm_control.method.mechanism import MechanismJoint, VirtualMechanism
 
 X, Y, Z = np.eye(3)
 

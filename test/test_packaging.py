@@ -138,3 +138,55 @@ def test_every_module_imports_with_the_forbidden_packages_blocked(package, block
     result = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert int(result.stdout.split()[-1]) == len(_modules(package)) > 3
+
+
+# --- vm_control's rooms ---------------------------------------------------------------------------
+
+# the rooms of vm_control (vm_control/__init__.py) and the rooms each may import; errors and paths serve all
+ROOMS = {'method': set(), 'bag': set(), 'metrics': {'method', 'bag'}, 'view': {'method', 'bag', 'metrics'},
+         'tools': {'method', 'bag', 'metrics', 'view'}, 'nodes': {'method', 'bag', 'metrics', 'view', 'tools'}}
+SHARED = {'errors', 'paths'}
+
+
+def _room_imports(room: str) -> dict[str, list[str]]:
+    """vm_control modules the sources of one room import (also inside functions) -> where."""
+    found: dict[str, list[str]] = {}
+    for path in sorted((REPO / 'src' / 'vm_control' / 'vm_control' / room).rglob('*.py')):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module.startswith('vm_control'):
+                parts = node.module.split('.')
+                targets = [parts[1]] if len(parts) > 1 else [alias.name for alias in node.names]
+            elif isinstance(node, ast.Import):
+                targets = [a.name.split('.')[1] for a in node.names if a.name.startswith('vm_control.')]
+            else:
+                continue
+            for target in targets:
+                found.setdefault(target, []).append(f'{path.relative_to(REPO)}:{node.lineno}')
+    return found
+
+
+def test_vm_control_is_rooms_only():
+    """No module sits beside the rooms but the shared ones: a new module says which room it lives in."""
+    top = {p.stem for p in (REPO / 'src' / 'vm_control' / 'vm_control').glob('*.py')} - {'__init__'}
+    rooms = {p.name for p in (REPO / 'src' / 'vm_control' / 'vm_control').iterdir() if (p / '__init__.py').is_file()}
+    assert top == SHARED and rooms == set(ROOMS)
+
+
+@pytest.mark.parametrize('room', ROOMS)
+def test_vm_control_rooms_import_downwards_only(room):
+    imports = _room_imports(room)
+    wrong = {target: where for target, where in imports.items() if target not in ROOMS[room] | SHARED | {room}}
+    assert not wrong, wrong
+
+
+def test_the_method_imports_no_ros():
+    code = ("import importlib, pathlib, sys\n"
+            "sys.modules.update(dict.fromkeys(('rclpy', 'vm_msgs_py', 'matplotlib', 'mcap')))\n"
+            "root = pathlib.Path('src/vm_control/vm_control/method')\n"
+            "names = [f'vm_control.method.{p.stem}' for p in root.glob('*.py') if p.stem != '__init__']\n"
+            "for name in names:\n"
+            "    importlib.import_module(name)\n"
+            "print(len(names))\n")
+    result = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert int(result.stdout.split()[-1]) >= 10

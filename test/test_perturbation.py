@@ -11,8 +11,8 @@ import yaml
 
 from conftest import CONFIG
 from vm_control.errors import ConfigError
-from vm_control.perturbation import VelocityPerturbation
-from vm_control.scenario import load_scenario
+from vm_control.method.perturbation import VelocityPerturbation
+from vm_control.method.scenario import load_scenario
 
 EXP2 = CONFIG / 'scenarios' / 'exp2_dual_lwr_hold.yaml'
 

@@ -25,7 +25,7 @@ from rosgraph_msgs.msg import Clock
 
 from test_bag_writer import (T0_NS, TOPICS, sample_message, write_rosbags_bag, write_sample_bag)
 from vm_control.bag import BagReader
-from vm_control.player import playback_qos
+from vm_control.nodes.player import playback_qos
 from vm_msgs_py.topics import msg_class, qos_profile, qos_to_rosbag2_dict
 
 VM_PLAY = Path(sys.executable).parent / 'vm-play'

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from vm_control import plots
-from vm_control.scene import compose
-from vm_control.scene_figure import pose_matrix, read_scene
-from vm_control.scene_messages import TRANSFORMS_TOPIC
-from vm_control.sim_cli import main as vm_sim
+from vm_control.view import plots
+from vm_control.view.scene import compose
+from vm_control.view.scene_figure import pose_matrix, read_scene
+from vm_control.view.scene_messages import TRANSFORMS_TOPIC
+from vm_control.tools.sim_cli import main as vm_sim
 
 SIM = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
 

@@ -9,12 +9,12 @@ import pytest
 from rclpy.serialization import serialize_message
 
 from conftest import CONFIG
-from vm_control import plots
+from vm_control.view import plots
 from vm_control.bag import BagWriter
-from vm_control.run_data import Series
-from vm_control.run_data_bag import run_from_bag
-from vm_control.scene_figure import read_scene
-from vm_control.scene_messages import ENTITIES_TOPIC, TRANSFORMS_TOPIC
+from vm_control.metrics.run_data import Series
+from vm_control.metrics.run_data_bag import run_from_bag
+from vm_control.view.scene_figure import read_scene
+from vm_control.view.scene_messages import ENTITIES_TOPIC, TRANSFORMS_TOPIC
 from vm_msgs_py.conversions import arrays_to_joint_state, float64_array_to_msg, matrix_to_pose_stamped
 from vm_msgs_py.schemas import trim_cdr
 from vm_msgs_py.topics import topic_name

@@ -1,4 +1,4 @@
-"""vm_control.scenario: the shipped scenarios load and close their chains; the closure reference and its
+"""vm_control.method.scenario: the shipped scenarios load and close their chains; the closure reference and its
 velocity; every kind of bad file gives one ConfigError naming the file, the key path, expected and got."""
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from conftest import CONFIG
 from vm_description.base_motion import BaseCircle
 
 from vm_control.errors import ConfigError
-from vm_control.frames import inverse, planar_pose
-from vm_control.scenario import load_scenario
-from vm_control.trajectories import PhasedMotion, WoolWinding
+from vm_control.method.frames import inverse, planar_pose
+from vm_control.method.scenario import load_scenario
+from vm_control.method.trajectories import PhasedMotion, WoolWinding
 
 SCENARIOS = CONFIG / 'scenarios'
 SIM = SCENARIOS / 'sim_lwr_pa10_mobile.yaml'

@@ -1,4 +1,4 @@
-"""The cell's scene (vm_control.scene) and its Foxglove messages (vm_control.scene_messages): frames
+"""The cell's scene (vm_control.view.scene) and its Foxglove messages (vm_control.view.scene_messages): frames
 are the forward kinematics, the commanded grasp meets arm 2's flange when the chain is closed, the arms
 are their URDF visuals, nothing is drawn that was not measured, and the messages read back from an
 MCAP file (mcap + the protobuf schemas the file carries) are the frame that was logged."""
@@ -17,10 +17,10 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from integration_support import SCENARIOS
 from vm_control.errors import VmError
-from vm_control.scenario import load_scenario
-from vm_control.scene import WORLD, CellScene, CellState, world_poses
-from vm_control.scene_figure import pose_matrix
-from vm_control.scene_messages import ENTITIES_TOPIC, ERRORS_TOPIC, TRANSFORMS_TOPIC, SceneChannels
+from vm_control.method.scenario import load_scenario
+from vm_control.view.scene import WORLD, CellScene, CellState, world_poses
+from vm_control.view.scene_figure import pose_matrix
+from vm_control.view.scene_messages import ENTITIES_TOPIC, ERRORS_TOPIC, TRANSFORMS_TOPIC, SceneChannels
 
 
 @pytest.fixture(scope='module')

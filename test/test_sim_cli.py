@@ -1,4 +1,4 @@
-"""vm-sim (vm_control.sim_cli): metrics.json and trajectories.csv of a short run, in-process and as a real
+"""vm-sim (vm_control.tools.sim_cli): metrics.json and trajectories.csv of a short run, in-process and as a real
 process; overrides; exit code 2 with a one-line message for bad scenarios, bad options and bad --out."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import sys
 import pytest
 from conftest import CONFIG
 
-from vm_control.sim_cli import main
+from vm_control.tools.sim_cli import main
 
 SIM = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
 REQUIRED_METRICS = ('task_rms_m', 'task_max_m', 'closure_max_m', 'closure_max_rad', 'steps', 'step_us_median',
@@ -100,7 +100,7 @@ def test_overrides(tmp_path, args: list[str], steps: int, priority: str) -> None
 
 
 def test_real_process(tmp_path) -> None:
-    cmd = [str(VM_SIM)] if VM_SIM.is_file() else [sys.executable, '-m', 'vm_control.sim_cli']
+    cmd = [str(VM_SIM)] if VM_SIM.is_file() else [sys.executable, '-m', 'vm_control.tools.sim_cli']
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     proc = subprocess.run([*cmd, str(SIM), '--duration', '2', '--out', str(tmp_path / 'run')],
                           capture_output=True, text=True, timeout=120, env=env)
@@ -139,7 +139,7 @@ def test_bad_scenario_as_a_real_process(tmp_path) -> None:
     bad = tmp_path / 'bad.yaml'
     bad.write_text(SIM.read_text() + 'typo: 1\n')
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    proc = subprocess.run([sys.executable, '-m', 'vm_control.sim_cli', str(bad), '--out', str(tmp_path / 'o')],
+    proc = subprocess.run([sys.executable, '-m', 'vm_control.tools.sim_cli', str(bad), '--out', str(tmp_path / 'o')],
                           capture_output=True, text=True, timeout=60, env=env)
     assert proc.returncode == 2
     assert proc.stderr.count('\n') == 1 and 'Traceback' not in proc.stderr

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from vm_control.scenario import load_scenario
-from vm_control.sim import run
+from vm_control.method.scenario import load_scenario
+from vm_control.tools.sim import run
 
 
 def _check(metrics: dict, task_m: float = 1e-4, closure_m: float = 1e-4) -> None:

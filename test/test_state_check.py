@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from vm_control.state_check import ImplausibleStateError, JointStateCheck
+from vm_control.method.state_check import ImplausibleStateError, JointStateCheck
 from vm_description.robots import load_arm
 
 LWR = load_arm('lwr4')
@@ -59,7 +59,7 @@ def test_a_jump_faster_than_the_joint_can_move_is_refused_and_the_last_good_stat
         fresh.check(ok, dt)
         fresh = make(speed_factor=1.5, slack_rad=1e-3)
         fresh.check(q, 0.0)
-        with pytest.raises(ImplausibleStateError, match=f'joint {joint} jumped'):
+        with pytest.raises(ImplausibleStateError, match=f'joint {joint} is .* rad from the newest good state'):
             fresh.check(jump, dt)
         fresh.check(q, 2 * dt)      # back where it was: taken, the refused one was not the reference
 
@@ -70,3 +70,27 @@ def test_stamps_older_than_the_loss_threshold_or_from_the_future_are_not_fresh(a
     check = make(max_age_s=0.05, future_s=0.01)
     said = check.stamp_problem(1000.0 - age_s, 1000.0)
     assert (problem in said) if problem else said == ''
+
+
+@pytest.mark.parametrize('before_s', [0.001, 0.0])
+def test_a_state_stamped_at_or_before_the_newest_good_one_is_held_to_the_same_reach(before_s):
+    """A republished state with A1 + 0.3 rad, stamped 1 ms older than the newest real one (or the same
+    stamp), is refused: older stamps are no way around the jump test."""
+    rng = np.random.default_rng(7)
+    check = make(speed_factor=1.5, slack_rad=1e-3)
+    q = random_q(rng) * 0.5
+    check.check(q, 10.0)
+    forged = q.copy()
+    forged[0] += 0.3
+    with pytest.raises(ImplausibleStateError, match='joint 0 is 0.3 rad from the newest good state'):
+        check.check(forged, 10.0 - before_s)
+    near = q.copy()
+    near[0] += 0.5 * (LWR.dq_max[0] * 1.5 * before_s + 1e-3)
+    check.check(near, 10.0 - before_s)       # a real late sample, as close as the joint could be: taken
+    check.check(q, 10.002)                   # and the newest good state is still the reference
+
+
+def test_stamp_zero_is_never_fresh():
+    check = make(max_age_s=0.05)
+    assert 'unstamped' in check.stamp_problem(0.0, 0.0)
+    assert 'unstamped' in check.stamp_problem(0.0, 1e9)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from vm_description.ramps import quintic
 
-from vm_control.supervisor import SafetySupervisor
+from vm_control.method.supervisor import SafetySupervisor
 
 PERIOD = 0.002
 
@@ -121,6 +121,23 @@ def test_rejected_message_stops_at_once_until_a_good_one():
     assert not d.run and 'arm1: NaN in q' in d.reason
     feed(sup, 0.001)
     assert sup.tick(0.001).run
+
+
+def test_a_fault_holds_whatever_arrives_until_it_is_cleared_then_fades_in():
+    sup = make(resume_ramp_s=0.01)
+    feed(sup, 0.0)
+    assert sup.tick(0.0).run
+    assert sup.fault('arm1 commands', '2 producers on /arm1/velocity_controller/commands')
+    assert not sup.fault('arm1 commands', '2 producers on /arm1/velocity_controller/commands')   # no change
+    for k in range(1, 50):                          # good states keep coming: still held
+        feed(sup, k * PERIOD)
+        d = sup.tick(k * PERIOD)
+        assert not d.run and d.reason == 'arm1 commands: 2 producers on /arm1/velocity_controller/commands'
+    assert sup.stops == 1
+    assert sup.fault('arm1 commands', '')
+    feed(sup, 0.1)
+    d = sup.tick(0.1)
+    assert d.run and d.changed and d.scale == 0.0   # fades in again
 
 
 def test_fade_in_advances_at_most_one_period_per_tick_through_a_stall():

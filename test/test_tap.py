@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8MultiArray
 
 from test_recorder import Recording, ros_node
-from vm_control import launch_spec
+from vm_control.tools import launch_spec
 from vm_control.bag import BagReader
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.tap import TapWriter, pack_batch, tap_topic, unpack_batch

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from vm_control.run_data import RunData
-from vm_control.scenario import load_scenario
-from vm_control.sim_cli import main as vm_sim
-from vm_control.task_response import task_response
+from vm_control.metrics.run_data import RunData
+from vm_control.method.scenario import load_scenario
+from vm_control.tools.sim_cli import main as vm_sim
+from vm_control.metrics.task_response import task_response
 
 
 @pytest.mark.parametrize('name', ['exp1_dual_lwr_wool', 'exp2_dual_lwr_hold'])

@@ -1,4 +1,4 @@
-"""vm_control.trajectories and vm_description.base_motion: velocities are the derivatives of the
+"""vm_control.method.trajectories and vm_description.base_motion: velocities are the derivatives of the
 positions, start at rest, are continuous at the ramp end and phase boundaries; the shapes (circle
 radius, phase targets); bad parameters."""
 
@@ -12,7 +12,7 @@ from vm_description.base_motion import BaseCircle, BaseStill
 from vm_description.ramps import quintic, ramped_phase
 
 from vm_control.errors import ConfigError
-from vm_control.trajectories import Phase, PhasedMotion, WoolWinding
+from vm_control.method.trajectories import Phase, PhasedMotion, WoolWinding
 
 X_START = np.array([0.1, -0.2, 0.3])
 BASE_START = np.array([1.5, 0.0, math.pi])

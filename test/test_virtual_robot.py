@@ -1,4 +1,4 @@
-"""vm_control.virtual_robot: T(q_r) = T1 T01 T0* T02 T2^-1 against the explicit product, J_r against
+"""vm_control.method.virtual_robot: T(q_r) = T1 T01 T0* T02 T2^-1 against the explicit product, J_r against
 finite differences of T for every mechanism of test_mechanism, both robot pairs, default and random
 grasps, at random, singular and at-limit configurations; the defaults and the q_r checks."""
 
@@ -15,8 +15,8 @@ from vm_description.frames import pose
 from vm_description.robots import ArmModel, load_arm
 
 from vm_control.errors import ConfigurationError
-from vm_control.scenario import load_scenario
-from vm_control.virtual_robot import VirtualRobot
+from vm_control.method.scenario import load_scenario
+from vm_control.method.virtual_robot import VirtualRobot
 
 PAIRS = {'lwr_lwr': ('lwr4', 'lwr4'), 'lwr_pa10': ('lwr4', 'pa10')}
 RX_PI = np.diag([1.0, -1.0, -1.0, 1.0])

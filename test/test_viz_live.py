@@ -33,11 +33,11 @@ import websockets
 from foxglove_viewer import SUBPROTOCOL, ViewerLog, raw_tcp_garbage, send_garbage, view
 from integration_support import SCENARIOS, STOPS, cli_sets, free_udp_ports, port_sets
 from node_fixtures import LAUNCH_TIMEOUT_MARGIN_S, vm_launch_command
-from vm_control.grasp_metrics import grasp_errors
-from vm_control.run_data_bag import run_from_bag
-from vm_control.scenario import load_scenario
-from vm_control.scene_figure import pose_matrix
-from vm_control.scene_messages import ENTITIES_TOPIC, ERRORS_TOPIC, TRANSFORMS_TOPIC
+from vm_control.metrics.grasp_metrics import grasp_errors
+from vm_control.metrics.run_data_bag import run_from_bag
+from vm_control.method.scenario import load_scenario
+from vm_control.view.scene_figure import pose_matrix
+from vm_control.view.scene_messages import ENTITIES_TOPIC, ERRORS_TOPIC, TRANSFORMS_TOPIC
 
 pytestmark = pytest.mark.slow
 

@@ -68,12 +68,12 @@ def test_states_that_are_no_configuration_are_refused_and_counted_never_drawn(ro
     from std_msgs.msg import UInt8MultiArray
 
     from foxglove_viewer import ViewerLog, view
-    from vm_control.scenario import load_scenario
-    from vm_control.scene_figure import pose_matrix
-    from vm_control.scene_messages import TRANSFORMS_TOPIC
+    from vm_control.method.scenario import load_scenario
+    from vm_control.view.scene_figure import pose_matrix
+    from vm_control.view.scene_messages import TRANSFORMS_TOPIC
     from rclpy.serialization import serialize_message
 
-    from vm_control.viz_node import VizNode
+    from vm_control.nodes.viz_node import VizNode
     from vm_msgs_py.tap import pack_batch
 
     path = SCENARIOS['exp1_dual_lwr_wool']                  # fixed bases: both arms drawn without odometry

@@ -16,7 +16,7 @@ from hypothesis import given, settings, strategies as st
 
 from conftest import CONFIG
 from vm_control.errors import ConfigError
-from vm_control.scenario import load_scenario
+from vm_control.method.scenario import load_scenario
 from vm_description.yaml_files import load_yaml, parse_yaml
 
 SIM = CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'

@@ -40,7 +40,7 @@ controller:
   damping: {sigma_threshold: 0.04, damping_max: 0.04}
   nullspace: {rest_gain: 1.0, limit_gain: 5.0}
   limit_margin: 0.1
-# The node suite (vm-launch; schema in vm_control/launch_spec.py). Paths are relative to this file.
+# The node suite (vm-launch; schema in vm_control/tools/launch_spec.py). Paths are relative to this file.
 launch:
   nodes:
     - name: fri_mock                      # KRC mock for both LWR 4 (joint impedance mode)

@@ -37,7 +37,7 @@ trajectory:
     - {name: release, duration_s: 2.0, delta: [0.0, 0.0, 0.025]}
     - {name: rest, duration_s: 1.0}
 # paper 5.2, Fig. 9: "velocity perturbations applied on first four joints" of arm 2 while holding;
-# from 1 s into the hold for 4 s, in trajectory time (vm_control/perturbation.py)
+# from 1 s into the hold for 4 s, in trajectory time (vm_control/method/perturbation.py)
 perturbations:
   - {arm: arm2, joints: [0, 1, 2, 3], amplitude_rad_s: 0.03, frequency_hz: 1.0, phase: hold, start_s: 1.0,
      duration_s: 4.0}
@@ -49,7 +49,7 @@ controller:
   damping: {sigma_threshold: 0.04, damping_max: 0.04}
   nullspace: {rest_gain: 1.0, limit_gain: 5.0}
   limit_margin: 0.1
-# The node suite (vm-launch; schema in vm_control/launch_spec.py). Paths are relative to this file.
+# The node suite (vm-launch; schema in vm_control/tools/launch_spec.py). Paths are relative to this file.
 launch:
   nodes:
     - name: fri_mock                      # KRC mock for both LWR 4 (joint impedance mode)

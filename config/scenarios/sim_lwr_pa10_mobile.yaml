@@ -44,7 +44,7 @@ controller:
   damping: {sigma_threshold: 0.04, damping_max: 0.04}
   nullspace: {rest_gain: 1.0, limit_gain: 5.0}                # [1/s]
   limit_margin: 0.1                                           # [rad]
-# The node suite (vm-launch; schema in vm_control/launch_spec.py). Paths are relative to this file.
+# The node suite (vm-launch; schema in vm_control/tools/launch_spec.py). Paths are relative to this file.
 launch:
   nodes:
     # Both arms at the KRC's highest joint stiffness (5000 Nm/rad): the paper's simulation is kinematic

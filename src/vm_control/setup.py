@@ -24,13 +24,13 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'vm-sim = vm_control.sim_cli:main',
-            'vm-controller = vm_control.controller_node:main',
-            'vm-launch = vm_control.launcher:main',
-            'vm-record = vm_control.recorder_node:main',
-            'vm-play = vm_control.player:main',
-            'vm-plot = vm_control.plots:main',
-            'vm-viz = vm_control.viz_node:main',
+            'vm-sim = vm_control.tools.sim_cli:main',
+            'vm-controller = vm_control.nodes.controller_node:main',
+            'vm-launch = vm_control.tools.launcher:main',
+            'vm-record = vm_control.nodes.recorder_node:main',
+            'vm-play = vm_control.nodes.player:main',
+            'vm-plot = vm_control.view.plots:main',
+            'vm-viz = vm_control.nodes.viz_node:main',
         ],
     },
 )

@@ -2,7 +2,7 @@
 
 Starts the nodes of config/scenarios/exp2_dual_lwr_hold.yaml (its ``launch:`` section) with the
 parameters, remappings and command lines ``vm-launch`` uses for the same file: both read the
-scenario through vm_control.launch_spec. Needs a full ROS 2 (launch, launch_ros); without one, run
+scenario through vm_control.tools.launch_spec. Needs a full ROS 2 (launch, launch_ros); without one, run
 ``vm-launch config/scenarios/exp2_dual_lwr_hold.yaml``.
 """
 
@@ -11,5 +11,5 @@ SCENARIO = 'exp2_dual_lwr_hold'
 
 def generate_launch_description():
     # launch and launch_ros are imported by ros2_launch_description, at launch time only
-    from vm_control.launch_spec import ros2_launch_description
+    from vm_control.tools.launch_spec import ros2_launch_description
     return ros2_launch_description(SCENARIO)

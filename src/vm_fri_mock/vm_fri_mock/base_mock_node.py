@@ -20,13 +20,15 @@ While enabled it follows geometry_msgs/Twist on ``/base/cmd_vel`` (linear.x, lin
 base frame; clamped to ``limits.*``, reached within the acceleration limits) in every mode. In mode
 ``cmd_vel`` only commands move it; with none for ``cmd_vel.timeout_s`` it decelerates to rest. In modes
 ``circle`` and ``still`` a command overrides the circle (or the still pose) for as long as commands keep
-arriving -- a zero Twist, which the controller sends when it loses an arm, decelerates the base to rest
-within the limits; the circle's clock pauses. With no command for ``cmd_vel.timeout_s`` the base comes to
+arriving -- a zero Twist decelerates the base to rest within the limits; the circle's clock pauses. With no command for ``cmd_vel.timeout_s`` the base comes to
 rest, and the circle resumes from the phase where it paused, re-anchored at the rest pose (shifted by
 the override's travel), its clock ramped up over ``circle.ramp_s`` or longer if the acceleration limits
 need it: no jump in pose, phase or velocity. Both the override and the resume are logged once. A
 non-finite Twist is refused (warned at most once a second, counted) and stops the base as a zero one
-would. Names, types, QoS from vm_msgs_py.topics. Time: the node's clock, t = 0 at the first tick (or
+would. Each input has one producer (vm_msgs_py.producers): ``producers.motion_enable`` (default
+``/vm_controller``) and ``producers.cmd_vel`` (default '': the first node that alone publishes it, latched);
+a message while another publisher is on the topic is refused, counted and logged with every producer's
+name, and the base holds. Names, types, QoS from vm_msgs_py.topics. Time: the node's clock, t = 0 at the first tick (or
 the first message received); enables and commands are timed at their reception.
 """
 
@@ -43,6 +45,7 @@ from vm_description.errors import ConfigError
 from vm_msgs_py.conversions import se3_twist_to_odometry
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.params import declare
+from vm_msgs_py.producers import ProducerCheck
 from vm_msgs_py.serialized import SerializedTemplate
 from vm_msgs_py.topics import msg_class, publisher_qos_profile, qos_profile, topic_spec
 
@@ -93,9 +96,14 @@ class BaseMockNode(Node):
         self.pub = self.create_publisher(msg_class(spec.msg_type), spec.pattern, publisher_qos_profile(spec.qos_kind))
         self.odom = self._odometry_template()
         spec = topic_spec('base_cmd_vel')
-        self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_cmd_vel, qos_profile(spec.qos_kind))
+        sub = self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_cmd_vel,
+                                       qos_profile(spec.qos_kind))
+        self.cmd_vel_check = ProducerCheck(self, sub, p('producers.cmd_vel', ''))
         spec = topic_spec('base_motion_enable')
-        self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_enable, qos_profile(spec.qos_kind))
+        sub = self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_enable,
+                                       qos_profile(spec.qos_kind))
+        self.enable_check = ProducerCheck(self, sub, p('producers.motion_enable', '/vm_controller'))
+        self._producer_problems = {self.cmd_vel_check.topic: '', self.enable_check.topic: ''}
         self.t0_ns = None
         self._moving = False              # the newest odometry had a nonzero twist
         self.create_timer(1.0 / rate_hz, self._tick)
@@ -110,14 +118,33 @@ class BaseMockNode(Node):
             self.t0_ns = now_ns
         return now_ns, (now_ns - self.t0_ns) * 1e-9
 
+    def _from_producer(self, check: ProducerCheck) -> bool:
+        """Whether a message just taken comes from the topic's one producer; if not it is refused and
+        counted, and the base holds as it does without a heartbeat (a second producer holds the cell)."""
+        problem = check.check()
+        if problem != self._producer_problems[check.topic]:
+            self._producer_problems[check.topic] = problem
+            if problem:
+                self.get_logger().error(f'{problem}: the base holds (refused so far: {check.refused + 1})')
+            else:
+                self.get_logger().info(f'{check.topic}: served by {check.latched[0]} alone')
+        if not problem:
+            return True
+        check.refuse()
+        self.base.enable(False, self._now_s()[1])
+        return False
+
     def _on_cmd_vel(self, msg) -> None:
+        if not self._from_producer(self.cmd_vel_check):
+            return
         try:
             self.base.command((msg.linear.x, msg.linear.y, msg.angular.z), self._now_s()[1])
         except BaseConfigError as err:
             self.get_logger().warning(f'{err} (rejected so far: {self.base.rejected})', throttle_duration_sec=1.0)
 
     def _on_enable(self, msg) -> None:
-        self.base.enable(msg.data, self._now_s()[1])
+        if self._from_producer(self.enable_check):
+            self.base.enable(msg.data, self._now_s()[1])
 
     def _tick(self) -> None:
         now_ns, t_s = self._now_s()

@@ -20,7 +20,11 @@ gives ``/<arm>/...``; names, types and QoS from vm_msgs_py.topics):
   wake-up per command) taken on every measurement and every 0.6 ms between: the newest valid
   command goes to the FRI process, which uses it for its next answer; a bad one is rejected
   (logged at most once a second, counted in fri_status ``rejected_commands``) and the arm holds.
-  A flood of commands costs the ROS side takes, never the FRI answer.
+  A flood of commands costs the ROS side takes, never the FRI answer. The commands have one producer,
+  ``producers.commands`` (default ``/vm_controller``; vm_msgs_py.producers): while another node also
+  publishes on the topic (a second launch, a ``vm-play``, a stray node), every command is refused and
+  counted (fri_status ``foreign_commands``), the arm holds, fri_status says ``command_mode`` false and
+  ``producer_fault`` names every producer (the controller then holds the other arm and the base too).
 
 Whether the arm moves: fri_status ``command_mode`` is 'true' only while the KRC is in CMD (drives
 on) and the bridge integrates the commands -- not while a second FRI source holds the arm
@@ -34,6 +38,7 @@ config/params/fri_bridge.yaml; only ``auto_command`` can change at run time.
 from __future__ import annotations
 
 import array
+import dataclasses
 import sys
 import time
 
@@ -45,6 +50,7 @@ from rclpy.node import Node
 from vm_msgs_py.conversions import msg_to_float64_array
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.polled import PolledSubscription
+from vm_msgs_py.producers import ProducerCheck
 from vm_msgs_py.serialized import SerializedTemplate, serialize_exact
 from vm_msgs_py.tap import TapWriter
 from vm_msgs_py.params import declare
@@ -52,8 +58,8 @@ from vm_msgs_py.realtime import realtime_rest_of_process
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.topics import msg_class, publisher_qos_profile, qos_profile, topic_spec
 
-from vm_fri_mock.bridge import (BridgeConfigError, BridgeError, CommandGuard, CompliancePolicy, CycleRecord,
-                                KrlHandshake, RemoteConfig, RemoteProcess, RemoteStatus, check_velocity,
+from vm_fri_mock.bridge import (BridgeConfigError, BridgeError, CommandGuard, CommandRejectedError,
+                                CompliancePolicy, CycleRecord, KrlHandshake, RemoteConfig, RemoteProcess, RemoteStatus, check_velocity,
                                 check_within_robot, robot_limits)
 from vm_fri_mock.fri import DEFAULT_PORT, LBR_MNJ, FriQuality
 
@@ -136,6 +142,9 @@ class FriBridgeNode(Node):
         self.failure: str | None = None       # set when the FRI process ends: the node stops, exit code 1
         name, cls, qos = _relative('velocity_commands')
         self.commands = PolledSubscription(self, cls, name, qos)
+        self.command_check = ProducerCheck(self, self.commands.subscription, p('producers.commands', '/vm_controller'))
+        self._producer_problem = ''          # why the commands' producer is not the only one ('' while it is)
+        self._last_status: RemoteStatus | None = None
         try:
             self.remote = self._checked(RemoteProcess, self._checked(RemoteConfig, **config), guard, policy,
                                         on_record=self.msgs.publish_cycle, on_status=self._publish_status,
@@ -167,9 +176,24 @@ class FriBridgeNode(Node):
             raise InvalidParameterValueException(err.name, err.value, err.reason) from None
 
     def _take_commands(self) -> None:   # fri-link thread, on each record and between
-        """Every waiting command, checked in order; the newest valid one after the last bad one goes on."""
+        """Every waiting command, checked in order; the newest valid one after the last bad one goes on.
+        While another node than the commands' one producer publishes on the topic, none is taken: the
+        arm holds, the refusals are counted, and fri_status says command_mode false (the controller then
+        holds the other arm too)."""
+        taken = list(iter(self.commands.take, None))
+        if not taken:
+            return
+        problem = self.command_check.check()          # after the take: it covers what was taken
+        if problem != self._producer_problem:
+            self._producer_changed(problem)
+        if problem:                    # the arm holds; another producer's commands are counted
+            if self.command_check.foreign:
+                self.command_check.refuse(len(taken))
+                for _ in taken:
+                    self.remote.reject(CommandRejectedError(problem, 'velocity_controller/commands'))
+            return                     # (no producer named yet, at start-up: no command goes on, the watchdog holds)
         newest = None
-        while (got := self.commands.take()) is not None:
+        for got in taken:
             try:
                 dq = check_velocity(msg_to_float64_array(got.msg, check_finite=False), LBR_MNJ)
             except (VmMsgsError, BridgeError) as err:    # a layout that does not fit, NaN, wrong length
@@ -182,6 +206,19 @@ class FriBridgeNode(Node):
             dq, received_ns = newest
             self.remote.submit_velocity(dq, time.monotonic_ns() - (time.time_ns() - received_ns))
 
+    def _producer_changed(self, problem: str) -> None:
+        """Log the change and publish the status at once: the controller must hold the other arm now."""
+        self._producer_problem = problem
+        if problem and not self.command_check.foreign:
+            self.get_logger().info(f'commands held: {problem}')
+        elif problem:
+            self.get_logger().error(f'{problem}: the arm holds, commands refused (so far '
+                                    f'{self.command_check.refused}), fri_status command_mode false')
+        else:
+            self.get_logger().info(f'commands from {self.command_check.latched[0]} alone: taken again')
+        if self._last_status is not None:
+            self._publish_status(self._last_status)
+
     def _warn_rejected(self, err: Exception) -> None:
         self.get_logger().warning(f'{err} (rejected so far: {self.remote.rejected_commands})',
                                   throttle_duration_sec=1.0)
@@ -192,9 +229,13 @@ class FriBridgeNode(Node):
 
     def _publish_status(self, status: RemoteStatus) -> None:   # fri-link thread, in the order sent
         r = self.remote
+        self._last_status = status
+        if self._producer_problem:
+            status = dataclasses.replace(status, command_mode=False)
         self.msgs.publish_status(status, self.stale_after_s, {
             'lost_records': r.lost_records, 'link_errors': r.link_errors,
-            'undelivered_commands': r.undelivered_commands, 'link_last_error': r.last_error})
+            'undelivered_commands': r.undelivered_commands, 'link_last_error': r.last_error,
+            'producer_fault': self._producer_problem, 'foreign_commands': self.command_check.refused})
         if status.krc_source is not None and not self._source_said:   # said after the publish: no delay
             self._source_said = True
             how = 'krc_port' if self.remote.config.krc_port else 'the first measurement heard; set krc_port to fix it'

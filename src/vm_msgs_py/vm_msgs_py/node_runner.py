@@ -5,7 +5,9 @@ INTEROP.md) with ``spin_once`` in a loop, because the Jazzy EventsExecutor's ``s
 return on SIGINT/SIGTERM. SIGINT and SIGTERM only stop that loop; the node is then destroyed and
 rclpy shut down in order (rclpy's own handlers would invalidate the context under a running
 callback). A configuration error while the node is built (a bad parameter, a bad scenario) is
-one log line and exit code 2, never a traceback.
+one log line and exit code 2, never a traceback; so is a parameter the node does not declare (a
+``-p`` or params-file value rclpy would silently ignore: ``gains.task_kpp`` for ``gains.task_kp``),
+named with the list of valid names. What the node runs with is logged at start.
 """
 
 from __future__ import annotations
@@ -55,6 +57,33 @@ def spin(node: Node, stop: threading.Event | None = None) -> None:
         executor.shutdown()
 
 
+def unknown_parameters(node: Node) -> list[str]:
+    """Names given to ``node`` (``-p``, params files, ``parameter_overrides``) that it did not declare."""
+    return sorted(set(node._parameter_overrides) - set(node._parameters))   # rclpy keeps both, unexposed
+
+
+class UnknownParameterError(ParameterException):
+    """Parameters given to a node that it does not have (a typo would otherwise be ignored)."""
+
+    def __init__(self, node: Node, unknown: list[str]) -> None:
+        Exception.__init__(self, f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)} for '
+                                 f'{node.get_fully_qualified_name()}; valid names: {", ".join(sorted(node._parameters))}')
+        self.unknown = unknown
+
+
+def refuse_unknown_parameters(node: Node) -> None:
+    """Raise UnknownParameterError naming each undeclared parameter and the valid names."""
+    unknown = unknown_parameters(node)
+    if unknown:
+        raise UnknownParameterError(node, unknown)
+
+
+def log_effective_parameters(node: Node) -> None:
+    """One INFO line with every parameter's value: what the node runs with, whatever set it."""
+    values = ', '.join(f'{name}={param.value!r}' for name, param in sorted(node._parameters.items()))
+    node.get_logger().info(f'parameters: {values}')
+
+
 def run_node(make_node: Callable[[], Node], name: str, config_errors: Sequence[type[BaseException]] = (),
              args: list[str] | None = None, switch_interval_s: float | None = None) -> int:
     """Build the node with ``make_node()`` and spin it; 0 on a clean stop, 2 on a bad configuration,
@@ -73,6 +102,8 @@ def run_node(make_node: Callable[[], Node], name: str, config_errors: Sequence[t
     node = None
     try:
         node = make_node()
+        refuse_unknown_parameters(node)
+        log_effective_parameters(node)
         # what start-up built (modules, models, the node) is kept out of every later collection: a
         # full collection over it pauses the process for tens of ms, which a 2 ms cycle cannot absorb
         gc.collect()

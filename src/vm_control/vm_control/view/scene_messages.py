@@ -1,8 +1,8 @@
-"""A :class:`~vm_control.scene.SceneFrame` as Foxglove messages, on channels of one foxglove Context.
+"""A :class:`~vm_control.view.scene.SceneFrame` as Foxglove messages, on channels of one foxglove Context.
 
 Channels (what a Foxglove 3D panel and a Plot panel read):
 
-    /scene/transforms   foxglove.FrameTransforms (protobuf)  every frame of vm_control.scene
+    /scene/transforms   foxglove.FrameTransforms (protobuf)  every frame of vm_control.view.scene
     /scene/entities     foxglove.SceneUpdate (protobuf)      arms, mobile base, object, mechanism, grasp target
     /scene/errors       JSON                                 closure_position_m, closure_orientation_rad, task_error
 
@@ -22,7 +22,7 @@ from foxglove.messages import (
     LinePrimitiveLineType, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TextPrimitive,
     Timestamp, Vector3)
 
-from vm_control.scene import SceneFrame, Shape, Transform
+from vm_control.view.scene import SceneFrame, Shape, Transform
 from vm_msgs_py.conversions import rotation_to_quaternion
 
 __all__ = ['TRANSFORMS_TOPIC', 'ENTITIES_TOPIC', 'ERRORS_TOPIC', 'SceneChannels']

@@ -41,7 +41,7 @@ from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.node_runner import split_ros_args
 from vm_msgs_py.topics import msg_class, qos_from_rosbag2_dict, qos_profile
 
-from .bag import BagError, BagReader, ReadIssue
+from vm_control.bag import BagError, BagReader, ReadIssue
 
 DEFAULT_DEPTH = 10  # rosbag2's player QoS when the recording says nothing usable
 

@@ -2,8 +2,10 @@
 
 A finite joint state can still be impossible: outside the robot's joint limits (a1 = 5 rad against
 2.97, or 1e300), or farther from the last good state than the joint can move in the time between
-their stamps. Taken as true, such a state drives the arm at full speed towards nothing; so
-:meth:`JointStateCheck.check` refuses it (the node then counts it and holds both arms, as for NaN).
+their stamps -- older stamps included: a state stamped just before the newest good one cannot be far
+from it either (a republished, altered state is often stamped so). Taken as true, such a state drives
+the arm at full speed towards nothing; so :meth:`JointStateCheck.check` refuses it (the node then
+counts it and holds both arms, as for NaN).
 And a state stamped long ago, or in the future, is no news about the arm now:
 :meth:`JointStateCheck.stamp_problem` says so (the node then does not take it as fresh).
 """
@@ -61,20 +63,25 @@ class JointStateCheck:
             bound = self.q_lower[i] if low[i] else self.q_upper[i]
             raise ImplausibleStateError(f'joint {i} at {q[i]:.6g} rad, outside its limit {bound:.4g} rad '
                                         f'by more than {self.margin_rad:g} rad')
-        if self._q_last is not None and stamp_s > self._t_last_s:
-            reach = self.dq_max * self.speed_factor * (stamp_s - self._t_last_s) + self.slack_rad
+        if self._q_last is not None:          # newer or older: no farther than the joint moves between the stamps
+            dt = abs(stamp_s - self._t_last_s)
+            reach = self.dq_max * self.speed_factor * dt + self.slack_rad
             jump = np.abs(q - self._q_last)
             over = jump > reach
             if over.any():
                 i = int(np.flatnonzero(over)[0])
+                when = 'after' if stamp_s >= self._t_last_s else 'before'
                 raise ImplausibleStateError(
-                    f'joint {i} jumped {jump[i]:.4g} rad in {stamp_s - self._t_last_s:.4g} s, faster than it can '
-                    f'move ({self.dq_max[i]:.3g} rad/s)')
+                    f'joint {i} is {jump[i]:.4g} rad from the newest good state, stamped {dt:.4g} s {when} it: '
+                    f'faster than it can move ({self.dq_max[i]:.3g} rad/s)')
         if self._t_last_s is None or stamp_s >= self._t_last_s:
             self._q_last, self._t_last_s = q, stamp_s
 
     def stamp_problem(self, stamp_s: float, now_s: float) -> str:
-        """'' when a state stamped ``stamp_s`` [s] is recent at ``now_s`` [s] (same clock), else why not."""
+        """'' when a state stamped ``stamp_s`` [s] is recent at ``now_s`` [s] (same clock), else why not.
+        Stamp 0 is no time at all (an unstamped message), never fresh."""
+        if stamp_s == 0.0:
+            return 'unstamped (header stamp 0): no news about when it was measured'
         age = now_s - stamp_s
         if age > self.max_age_s:
             return f'stamped {age:.3f} s ago (stale after {self.max_age_s:g} s)'

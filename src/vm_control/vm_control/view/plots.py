@@ -3,8 +3,8 @@
 RUN is a bag (rosbag2 directory or .mcap, as ``vm-record`` writes) or a ``vm-sim`` output
 directory. The figures of the paper that mean something for the run (``scenario_kind``), each
 named after it, time in task time (0: the controller starts) with phases, pushes, perturbations and
-safety stops marked (vm_control.plot_marks), responses at every joint state where the scenario is
-known (vm_control.task_response):
+safety stops marked (vm_control.view.plot_marks), responses at every joint state where the scenario is
+known (vm_control.metrics.task_response):
 
 * simulation (arm 2 on the mobile base): ``fig2_base_motion.png`` (pose of base 2 in base 1,
   reference vs response), ``fig3_task.png`` (the task, reference solid, response dashed, error
@@ -14,8 +14,8 @@ known (vm_control.task_response):
 * experiment 2 (hold): ``fig9_hold.png`` (z of the task and the flange distance, the velocity
   perturbations applied to arm 2, the external force);
 plus, for a run of both arms with its scenario, ``scene.mcap`` (the whole run as the live view
-``vm-viz`` shows it, a file Foxglove opens: vm_control.scene_file) and ``scene.png`` (three instants
-of it, drawn from that file: vm_control.scene_figure); plus ``metrics.json`` computed from the run: first the grasp error at every recorded joint state
+``vm-viz`` shows it, a file Foxglove opens: vm_control.view.scene_file) and ``scene.png`` (three instants
+of it, drawn from that file: vm_control.view.scene_figure); plus ``metrics.json`` computed from the run: first the grasp error at every recorded joint state
 (``grasp_metrics``: forward kinematics of the joint states against the mechanism reference), then
 the controller's own errors, sampled at the ticks where it published its state (``*_at_ticks``:
 blind to a stall, when no tick runs).
@@ -35,11 +35,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from vm_control.errors import VmError  # noqa: E402
-from vm_control.grasp_metrics import grasp_metrics  # noqa: E402
-from vm_control.hold_metrics import hold_metrics, tool_distance  # noqa: E402
-from vm_control.plot_marks import Marks, marks_of  # noqa: E402
-from vm_control.run_data import RunData, Series  # noqa: E402
-from vm_control.task_response import task_response  # noqa: E402
+from vm_control.metrics.grasp_metrics import grasp_metrics  # noqa: E402
+from vm_control.metrics.hold_metrics import hold_metrics, tool_distance  # noqa: E402
+from vm_control.view.plot_marks import Marks, marks_of  # noqa: E402
+from vm_control.metrics.run_data import RunData, Series  # noqa: E402
+from vm_control.metrics.task_response import task_response  # noqa: E402
 
 SETTLE_S = 1.0
 _COLORS = ('tab:blue', 'tab:orange', 'tab:green', 'tab:red', 'tab:purple', 'tab:brown')
@@ -454,8 +454,8 @@ def write_all(run: RunData, scenario, out: pathlib.Path) -> list[pathlib.Path]:
 def _scene(run: RunData, scenario, out: pathlib.Path) -> list[pathlib.Path]:
     """scene.mcap (the run as Foxglove's 3D view) and scene.png (drawn from that file), for a run of
     both arms with a scenario; nothing otherwise."""
-    from vm_control.scene_figure import draw_scene_figure
-    from vm_control.scene_file import SCENE_FILE, write_scene
+    from vm_control.view.scene_figure import draw_scene_figure
+    from vm_control.view.scene_file import SCENE_FILE, write_scene
     if scenario is None or not all(arm.namespace in run.joints for arm in (scenario.arm1, scenario.arm2)):
         return []
     if scenario.mobile_base is not None and run.base_odom is None and not run.simulated:
@@ -475,7 +475,7 @@ def load_run(path: pathlib.Path) -> RunData:
     """A vm-sim output directory or a bag."""
     if (path / 'trajectories.csv').is_file():
         return RunData.from_sim_dir(path)
-    from vm_control.run_data_bag import run_from_bag
+    from vm_control.metrics.run_data_bag import run_from_bag
     return run_from_bag(path)
 
 
@@ -494,7 +494,7 @@ def main(argv: list[str] | None = None) -> int:
         scenario = None
         scenario_path = args.scenario or run.scenario_path
         if scenario_path:
-            from vm_control.scenario import load_scenario
+            from vm_control.method.scenario import load_scenario
             scenario = load_scenario(scenario_path)
         written = write_all(run, scenario, out)
     except (VmError, OSError) as exc:

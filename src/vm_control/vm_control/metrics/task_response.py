@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 from vm_msgs_py.conversions import quaternion_to_rotation
 
-from vm_control.run_data import RunData, Series
+from vm_control.metrics.run_data import RunData, Series
 
 __all__ = ['task_response']
 

@@ -51,7 +51,7 @@ from typing import Any, Iterable, Optional, Sequence
 import yaml
 
 from vm_description.yaml_files import parse_yaml
-from vm_control.config_reader import Section
+from vm_control.method.config_reader import Section
 from vm_control.errors import ConfigError
 
 RECORDER_LABEL = 'recorder'
@@ -131,7 +131,7 @@ def load_launch(scenario_path: str | pathlib.Path) -> LaunchSpec:
 
     Raises: ConfigError (the scenario), LaunchError (its launch section).
     """
-    from vm_control.scenario import load_scenario        # pinocchio: only when a file is read
+    from vm_control.method.scenario import load_scenario        # pinocchio: only when a file is read
     scenario = load_scenario(scenario_path)
     arms = (scenario.arm1.namespace, scenario.arm2.namespace)
     return read_launch(scenario.launch, scenario.path, arms)
@@ -146,7 +146,7 @@ def read_launch(raw: Optional[dict], scenario_path: str | pathlib.Path,
     """
     path = pathlib.Path(scenario_path).resolve()
     if raw is None:
-        raise LaunchError(f'{path}: no launch: section (nothing to start; see vm_control/launch_spec.py)')
+        raise LaunchError(f'{path}: no launch: section (nothing to start; see vm_control/tools/launch_spec.py)')
     expand = _Expander(path)
     top = Section(raw, 'launch', str(path))
     arms = tuple(dict.fromkeys(arms)) or None
@@ -225,6 +225,39 @@ def with_viz(spec: LaunchSpec, host: str = '127.0.0.1', port: int = 8765) -> Lau
     viz = NodeSpec(name=VIZ_LABEL, label=VIZ_LABEL, package='vm_control', executable='vm-viz',
                    parameters={'scenario_file': str(spec.scenario_path), 'host': host, 'port': port})
     return dataclasses.replace(spec, nodes=(viz, *spec.nodes))
+
+
+# (package, executable) of the suite's KRC mock and FRI bridge, whose ports a launch pins to each other
+_KRC_MOCK = ('vm_fri_mock', 'vm-fri-mock')
+_FRI_BRIDGE = ('vm_fri_mock', 'vm-fri-bridge')
+KRC_PORT_OFFSET = 100     # a mock arm without a local_port sends from its remote port + this
+KRC_FIRST_REMOTE_PORT = 49938   # the KRC mock's remote port of its first arm, the next one's + 1 (its default)
+
+
+def pin_krc_ports(spec: LaunchSpec) -> LaunchSpec:
+    """The spec with each FRI bridge serving only its KRC's port: every arm of a KRC mock gets a fixed
+    source port (``local_port``, its remote port + 100 unless set), and the bridge on that remote port
+    the same ``krc_port`` (unless set). A bridge then never latches a stray sender that came first, and
+    a second KRC is a fault it reports (vm_fri_mock.bridge.remote). Bridges with no mock in the launch
+    (a real KRC) keep their own settings."""
+    nodes = list(spec.nodes)
+    krc_of_port: dict[int, int] = {}
+    for i, node in enumerate(nodes):
+        if (node.package, node.executable) != _KRC_MOCK:
+            continue
+        params = dict(node.parameters)
+        for index, arm in enumerate(params.get('arms') or ()):
+            remote = int(params.get(f'{arm}.remote_port', KRC_FIRST_REMOTE_PORT + index))
+            local = int(params.get(f'{arm}.local_port', 0)) or remote + KRC_PORT_OFFSET
+            params[f'{arm}.local_port'] = local
+            krc_of_port[remote] = local
+        nodes[i] = dataclasses.replace(node, parameters=params)
+    for i, node in enumerate(nodes):
+        port = node.parameters.get('port')
+        if (node.package, node.executable) == _FRI_BRIDGE and port in krc_of_port \
+                and not node.parameters.get('krc_port'):
+            nodes[i] = dataclasses.replace(node, parameters={**node.parameters, 'krc_port': krc_of_port[port]})
+    return dataclasses.replace(spec, nodes=tuple(nodes))
 
 
 def resolve_executable(package: Optional[str], executable: str) -> str:

@@ -5,7 +5,7 @@ base's odometry, the mechanism reference, the controller's errors) into a :class
 named frames as transforms and shapes in those frames. The live view (``vm-viz``) and the recorded
 view (``scene.mcap`` from ``vm-plot``) both draw from here, so what a user watches live and what
 they open after the run are the same scene. numpy and pinocchio only: the Foxglove encoding is
-:mod:`vm_control.scene_messages`.
+:mod:`vm_control.view.scene_messages`.
 
 Frames (parent -> child):
 
@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from vm_control.frames import planar_pose
-from vm_control.scenario import Scenario
+from vm_control.method.frames import planar_pose
+from vm_control.method.scenario import Scenario
 
 __all__ = ['CellState', 'Shape', 'Entity', 'Transform', 'SceneFrame', 'CellScene', 'WORLD', 'world_poses', 'compose']
 

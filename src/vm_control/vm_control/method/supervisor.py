@@ -18,6 +18,9 @@ closure (a moving base did not wait) over the shorter ``closure_ramp_s``, each w
 that advances at most one period per tick, so the arms never see a velocity step (not even when
 the controller's ticks come late: a stall slows the fade-in, it does not skip it).
 
+A *fault* (:meth:`SafetySupervisor.fault`: a second producer on an input, a forged status) holds
+both arms for as long as it is set, whatever arrives meanwhile; the fade-in follows once it is cleared.
+
 The first run also waits for ``not_before_s``: the node sets it a discovery period after its start,
 so that every DDS endpoint of the cell has matched before the arms move (a late match stalls a
 writer's stream for a third of a second, which would be a safety stop once the arms move).
@@ -74,6 +77,7 @@ class SafetySupervisor:
     loss_after_s: float = 0.05
     not_before_s: float = float('-inf')   # [s] no first run before this time (DDS discovery settling)
     sources: dict[str, SourceState] = field(default_factory=dict)
+    faults: dict[str, str] = field(default_factory=dict)   # what holds the cell until cleared -> why
     stops: int = 0
     bridged_ticks: int = 0        # ticks run on a predicted state
     _running: bool = False
@@ -101,6 +105,16 @@ class SafetySupervisor:
         """A bad message stops both arms at the next tick, even if a good one follows before it."""
         src = self.sources[name]
         src.invalid, src.invalid_seen, src.recovered = why, False, False
+
+    def fault(self, name: str, why: str) -> bool:
+        """Hold both arms while ``why`` is set for ``name`` ('' clears it); True when that changed."""
+        if why == self.faults.get(name, ''):
+            return False
+        if why:
+            self.faults[name] = why
+        else:
+            del self.faults[name]
+        return True
 
     def command_mode(self, name: str, in_command_mode: bool) -> None:
         self.sources[name].in_command_mode = in_command_mode
@@ -133,6 +147,8 @@ class SafetySupervisor:
         return 1.0 if ramp_s <= 0.0 else quintic(self._ramp_s / ramp_s)[0]
 
     def _why_not(self, now_s: float) -> str:
+        for name, why in self.faults.items():
+            return f'{name}: {why}'
         if now_s < self.not_before_s:
             return f'DDS discovery settling ({self.not_before_s - now_s:.1f} s more)'
         for src in self.sources.values():

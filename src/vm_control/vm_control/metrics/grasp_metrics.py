@@ -37,7 +37,7 @@ import numpy as np
 import pinocchio as pin
 
 from vm_control.errors import VmError
-from vm_control.run_data import RunData, Series
+from vm_control.metrics.run_data import RunData, Series
 
 STAMP_LATENCY_S = (-0.05, 0.5)     # [s] median log time - stamp of a stream whose stamps share the log clock
 

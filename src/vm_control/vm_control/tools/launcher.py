@@ -1,6 +1,6 @@
 """``vm-launch SCENARIO [--duration S] [--record DIR] [--viz] [--set node.param:=value ...]``: run a scenario's nodes.
 
-Starts every node of the scenario's ``launch:`` section (see :mod:`vm_control.launch_spec`) as its
+Starts every node of the scenario's ``launch:`` section (see :mod:`vm_control.tools.launch_spec`) as its
 own process, with the command line launch_ros would build, and supervises them as ``ros2 launch``
 does: each output line is prefixed with ``[label]``; Ctrl-C (SIGINT) or SIGTERM to the launcher,
 ``--duration``, the exit of a ``required`` node or of every node ends the launch; then every child
@@ -37,9 +37,9 @@ from dataclasses import dataclass, field
 from typing import IO, Optional, Sequence
 
 from vm_control.errors import VmError
-from vm_control.launch_spec import (RECORDER_LABEL, VIZ_LABEL, VIZ_READY, apply_sets, load_launch, node_command,
-                                    record_command, with_viz)
-from vm_control.proc_cpu import cpu_seconds
+from vm_control.tools.launch_spec import (RECORDER_LABEL, VIZ_LABEL, VIZ_READY, apply_sets, load_launch,
+                                          node_command, pin_krc_ports, record_command, with_viz)
+from vm_control.tools.proc_cpu import cpu_seconds
 from vm_msgs_py.env import ensure_localhost_discovery, localhost_env
 
 PROG = 'vm-launch'
@@ -395,7 +395,7 @@ def main(argv: Optional[list[str]] = None) -> int:
             spec = load_launch(args.scenario)
             if args.viz:
                 spec = with_viz(spec, args.viz_host, args.viz_port)
-            spec = apply_sets(spec, args.set)
+            spec = pin_krc_ports(apply_sets(spec, args.set))
             nodes = [(node.label, node_command(node, params_dir), node.required) for node in spec.nodes]
             record_cmd = None
             if args.record:
@@ -429,9 +429,9 @@ def main(argv: Optional[list[str]] = None) -> int:
 
 def _summarize(bag: pathlib.Path, scenario_path: pathlib.Path) -> None:
     """Plots and metrics of the recorded run, and a summary (errors, FRI link, safety stops)."""
-    from vm_control.plots import summary, write_all
-    from vm_control.run_data_bag import run_from_bag
-    from vm_control.scenario import load_scenario
+    from vm_control.view.plots import summary, write_all
+    from vm_control.metrics.run_data_bag import run_from_bag
+    from vm_control.method.scenario import load_scenario
     try:
         run = run_from_bag(bag)
         written = write_all(run, load_scenario(scenario_path), bag / 'plots')

@@ -54,7 +54,7 @@ from vm_msgs_py.polled import PolledSubscription
 from vm_msgs_py.tap import TAP_QOS, TAP_SUFFIX, TAP_TYPE, tap_topic, unpack_batch
 from vm_msgs_py.topics import DEFAULT_ARMS, QOS_KINDS, msg_class, resolve_topics
 
-from .bag import BagError, BagWriter
+from vm_control.bag import BagError, BagWriter
 
 RECORD_DEPTH = 1000  # subscription history: a backlog the recorder works off, not a loss
 DRAIN_PERIOD_S = 0.02  # [s] how often every subscription is worked off (1000 deep: 2 s at 500 Hz)

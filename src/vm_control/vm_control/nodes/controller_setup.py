@@ -14,17 +14,19 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from vm_control.controller import Gains, NullSpaceSettings, VmController
+from vm_control.method.controller import Gains, NullSpaceSettings, VmController
 from vm_control.errors import ConfigError
-from vm_control.frames import inverse
-from vm_control.ik import DampingSettings
-from vm_control.scenario import Scenario, load_scenario
+from vm_control.method.frames import inverse
+from vm_control.method.ik import DampingSettings
+from vm_control.method.scenario import Scenario, load_scenario
 from vm_msgs_py.params import declare
 
 # [s] Fast DDS announces a participant 5 times at 0.1 s, then every 3 s, and a participant hears of the
 # ones created before it only at their next announcement: a launch's endpoints have all matched about
 # 3 s after its last process started, and a match stalls its writer's stream for ~0.34 s.
 DISCOVERY_SETTLE_S = 4.0
+# SCHED_FIFO above this would compete with the kernel's own real-time threads (watchdogs, migration: 99)
+MAX_REALTIME_PRIORITY = 80
 
 
 @dataclass
@@ -43,6 +45,7 @@ class ControllerSetup:
     state_divider: int
     discovery_settle_s: float      # [s] after the node's start, no motion before every DDS match is made
     realtime_priority: int         # SCHED_FIFO priority of the tick thread (0: normal scheduling)
+    producers: dict[str, str]      # 'arm1', 'arm2', 'base' -> the node whose states the controller takes
     base1_frame: str
     task_names: list[str]
     _frames_cache: tuple | None = None
@@ -125,12 +128,19 @@ def declare_and_build(node: Node) -> ControllerSetup:
         'state_divider': (param('state_divider', 10), lambda v: v >= 1, 'an integer >= 1 [ticks]'),
         'discovery_settle_s': (param('discovery_settle_s', DISCOVERY_SETTLE_S), lambda v: 0.0 <= v <= 60.0,
                                '0 to 60 [s]'),
-        'realtime_priority': (param('realtime_priority', 0), lambda v: 0 <= v <= 99,
-                              'an integer 0..99 (SCHED_FIFO priority; 0: normal scheduling)'),
+        'realtime_priority': (param('realtime_priority', 0), lambda v: 0 <= v <= MAX_REALTIME_PRIORITY,
+                              f'an integer 0..{MAX_REALTIME_PRIORITY} (SCHED_FIFO priority; 0: normal scheduling)'),
     }
     for name, (value, ok, expected) in checks.items():
         if not ok(value):
             raise ConfigError(f'parameter {name}: expected {expected}, got {value}')
+    producers = {key: param(f'producers.{key}', f'/{arm.namespace}/fri_bridge')
+                 for key, arm in (('arm1', sc.arm1), ('arm2', sc.arm2))}
+    producers['base'] = param('producers.base', '/base_mock')
+    for key, name in producers.items():
+        if not name.startswith('/') or name.endswith('/') or ' ' in name:
+            raise ConfigError(f'parameter producers.{key}: expected a fully qualified node name '
+                              f'(/arm1/fri_bridge), got {name!r}')
     use_odometry = param('use_odometry', sc.mobile_base is not None)
     if use_odometry and sc.mobile_base is None:
         raise ConfigError(f'parameter use_odometry: true, but scenario {sc.name} puts arm 2 on no mobile base')
@@ -142,6 +152,6 @@ def declare_and_build(node: Node) -> ControllerSetup:
         require_command_mode=param('require_command_mode', True),
         use_odometry=use_odometry, odom_timeout_s=checks['odom_timeout_s'][0],
         state_divider=checks['state_divider'][0], discovery_settle_s=checks['discovery_settle_s'][0],
-        realtime_priority=checks['realtime_priority'][0],
+        realtime_priority=checks['realtime_priority'][0], producers=producers,
         base1_frame=param('base1_frame', f'{sc.arm1.namespace}_base'),
         task_names=sc.task_names)

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from vm_control.errors import ConfigError
-from vm_control.frames import orientation_error
-from vm_control.ik import ExtendedJacobianIk, SigmaMin
-from vm_control.limits import JointLimits
-from vm_control.virtual_robot import VirtualRobot
+from vm_control.method.frames import orientation_error
+from vm_control.method.ik import ExtendedJacobianIk, SigmaMin
+from vm_control.method.limits import JointLimits
+from vm_control.method.virtual_robot import VirtualRobot
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ import pinocchio as pin
 from vm_description.robots import ArmModel
 
 from vm_control.errors import ConfigError, ConfigurationError
-from vm_control.mechanism import VirtualMechanism
+from vm_control.method.mechanism import VirtualMechanism
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

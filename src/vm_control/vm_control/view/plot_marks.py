@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vm_control.run_data import RunData
+from vm_control.metrics.run_data import RunData
 
 __all__ = ['Marks', 'PUSH_TORQUE_NM', 'marks_of', 'windows']
 

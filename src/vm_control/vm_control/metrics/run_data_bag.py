@@ -16,7 +16,7 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 
 from vm_control.bag.reader import BagReader
-from vm_control.run_data import RunData, Series
+from vm_control.metrics.run_data import RunData, Series
 from vm_msgs_py.conversions import quaternion_yaw, status_numbers
 from vm_msgs_py.topics import msg_class, topic_name
 

@@ -1,6 +1,6 @@
 """Scenario files: the robots, where they stand, the virtual mechanism, the task, the controller.
 
-    from vm_control.scenario import load_scenario
+    from vm_control.method.scenario import load_scenario
     sc = load_scenario('config/scenarios/sim_lwr_pa10_mobile.yaml')
     vr = sc.virtual_robot
 
@@ -20,16 +20,16 @@ from vm_description.frames import pose
 from vm_description.robots import ArmModel, MobileBaseModel, load_arm, load_mobile_base
 
 from vm_description.yaml_files import load_yaml
-from vm_control.config_reader import Section
-from vm_control.controller import Gains, NullSpaceSettings, VmController
+from vm_control.method.config_reader import Section
+from vm_control.method.controller import Gains, NullSpaceSettings, VmController
 from vm_control.errors import ConfigError
-from vm_control.frames import inverse, orientation_error
-from vm_control.ik import PRIORITIES, DampingSettings, ExtendedJacobianIk
-from vm_control.limits import JointLimits
-from vm_control.mechanism import JOINT_TYPES, MechanismJoint, VirtualMechanism
-from vm_control.perturbation import VelocityPerturbation
-from vm_control.trajectories import Phase, PhasedMotion, WoolWinding
-from vm_control.virtual_robot import VirtualRobot
+from vm_control.method.frames import inverse, orientation_error
+from vm_control.method.ik import PRIORITIES, DampingSettings, ExtendedJacobianIk
+from vm_control.method.limits import JointLimits
+from vm_control.method.mechanism import JOINT_TYPES, MechanismJoint, VirtualMechanism
+from vm_control.method.perturbation import VelocityPerturbation
+from vm_control.method.trajectories import Phase, PhasedMotion, WoolWinding
+from vm_control.method.virtual_robot import VirtualRobot
 
 _AXES = {'x': (1.0, 0.0, 0.0), 'y': (0.0, 1.0, 0.0), 'z': (0.0, 0.0, 1.0),
          '-x': (-1.0, 0.0, 0.0), '-y': (0.0, -1.0, 0.0), '-z': (0.0, 0.0, -1.0)}
@@ -103,7 +103,7 @@ class Scenario:
     q0_init: np.ndarray
     trajectory: WoolWinding | PhasedMotion
     controller: ControllerSettings
-    launch: dict | None = None     # the node suite (read and checked by vm_control.launch_spec)
+    launch: dict | None = None     # the node suite (read and checked by vm_control.tools.launch_spec)
     perturbations: tuple[VelocityPerturbation, ...] = ()   # added to the commands in a task phase
 
     @property
@@ -216,7 +216,7 @@ def load_scenario(path: str | pathlib.Path) -> Scenario:
 
 
 def _read_perturbation(s: Section, trajectory, joints_of: dict[str, int]) -> VelocityPerturbation:
-    """One entry of ``perturbations`` (schema: vm_control.perturbation), its window in trajectory time."""
+    """One entry of ``perturbations`` (schema: vm_control.method.perturbation), its window in trajectory time."""
     arm = s.get('arm', str)
     if arm not in joints_of:
         raise s.error('arm', f'expected one of {sorted(joints_of)}, got {arm!r}')

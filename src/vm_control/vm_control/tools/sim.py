@@ -16,8 +16,8 @@ from typing import Callable, TextIO
 import numpy as np
 
 from vm_control.errors import ConfigError, VmError
-from vm_control.frames import pose_error
-from vm_control.scenario import Scenario
+from vm_control.method.frames import pose_error
+from vm_control.method.scenario import Scenario
 
 SETTLE_S = 1.0     # task errors are scored after this [s]
 

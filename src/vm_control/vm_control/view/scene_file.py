@@ -1,7 +1,7 @@
 """``scene.mcap``: the scene of a whole recorded run, a file Foxglove opens directly.
 
 ``vm-plot`` writes it beside the figures. It is drawn by the live view's own code
-(:mod:`vm_control.scene`, :mod:`vm_control.scene_messages`) from the bag alone: one frame every
+(:mod:`vm_control.view.scene`, :mod:`vm_control.view.scene_messages`) from the bag alone: one frame every
 1/rate of arm 1's joint-state stamps, each with the newest state of arm 2, the odometry, the
 mechanism reference and the controller's errors at that time. The bag itself is not touched (it
 stays CDR, readable by ``ros2 bag``). A ``vm-sim`` run is drawn the same way, its base where the
@@ -17,10 +17,10 @@ import foxglove
 import numpy as np
 
 from vm_control.errors import VmError
-from vm_control.run_data import RunData, Series
-from vm_control.scenario import Scenario
-from vm_control.scene import CellScene, CellState
-from vm_control.scene_messages import SceneChannels
+from vm_control.metrics.run_data import RunData, Series
+from vm_control.method.scenario import Scenario
+from vm_control.view.scene import CellScene, CellState
+from vm_control.view.scene_messages import SceneChannels
 
 __all__ = ['SCENE_FILE', 'SCENE_RATE_HZ', 'cell_states', 'write_scene']
 

@@ -10,8 +10,8 @@ import sys
 import numpy as np
 
 from vm_control.errors import VmError
-from vm_control.scenario import load_scenario
-from vm_control.sim import run
+from vm_control.method.scenario import load_scenario
+from vm_control.tools.sim import run
 
 
 def main(argv: list[str] | None = None) -> int:

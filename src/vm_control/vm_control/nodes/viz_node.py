@@ -32,11 +32,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, UInt8MultiArray
 
 from vm_control.errors import ConfigError, VmError
-from vm_control.launch_spec import VIZ_READY
-from vm_control.scenario import Scenario, load_scenario
-from vm_control.scene import CellScene, CellState
-from vm_control.scene_file import SCENE_RATE_HZ
-from vm_control.scene_messages import SceneChannels
+from vm_control.tools.launch_spec import VIZ_READY
+from vm_control.method.scenario import Scenario, load_scenario
+from vm_control.view.scene import CellScene, CellState
+from vm_control.view.scene_file import SCENE_RATE_HZ
+from vm_control.view.scene_messages import SceneChannels
 from vm_msgs_py.conversions import joint_state_to_arrays, odometry_to_matrix_twist, quaternion_yaw, stamp_to_ns
 from vm_msgs_py.errors import VmMsgsError
 from vm_msgs_py.node_runner import run_node

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vm_control.run_data import RunData, Series
+from vm_control.metrics.run_data import RunData, Series
 
 PLATEAU_TOL_M = 1e-6        # [m] reference samples this close to the grasp value are the hold
 RELEASE_WINDOW_S = 0.5      # [s] the flange distance is averaged this long before the grasp and at the end

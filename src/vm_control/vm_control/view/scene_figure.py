@@ -18,8 +18,8 @@ import numpy as np  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap_protobuf.decoder import DecoderFactory  # noqa: E402
 
-from vm_control.scene import compose  # noqa: E402
-from vm_control.scene_messages import ENTITIES_TOPIC, TRANSFORMS_TOPIC  # noqa: E402
+from vm_control.view.scene import compose  # noqa: E402
+from vm_control.view.scene_messages import ENTITIES_TOPIC, TRANSFORMS_TOPIC  # noqa: E402
 from vm_msgs_py.conversions import quaternion_to_rotation  # noqa: E402
 
 __all__ = ['read_scene', 'pose_matrix', 'draw_scene_figure']

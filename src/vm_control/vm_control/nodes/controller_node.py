@@ -5,7 +5,7 @@ executor timer costs four times its CPU) takes both arms' ``joint_states``, thei
 and the base's ``/base/odom`` from polled subscriptions (vm_msgs_py.polled: no executor callback
 per message; the node's executor only serves parameters and services). Every state waiting
 is checked -- finite, inside the robot's limits, no jump faster than the joint can move
-(vm_control.state_check): a bad one is counted in ``rejected_inputs`` and holds both arms; one
+(vm_control.method.state_check): a bad one is counted in ``rejected_inputs`` and holds both arms; one
 stamped more than ``loss_after_s`` ago or from the future is not fresh (``stale_states``) -- and
 the newest good one is the arm's state. A tick without a new state runs from the state predicted
 by what it commanded: a gap shorter than ``loss_after_s`` is bridged (SafetySupervisor). It runs
@@ -15,11 +15,19 @@ reference/actual, closure reference/actual, errors). The scenario file gives rob
 mechanism, trajectory and controller settings; parameters override the controller settings.
 The ``SafetySupervisor`` decides when commands may move the arms (the first time no sooner than
 ``discovery_settle_s`` after the node started: by then every DDS endpoint of a launch has matched, and
-the stall a late match causes comes before the arms move); while it holds them and arm 2
-rides on a base, the controller also holds the base (a zero ``/base/cmd_vel``, at every hold that
-starts and every ``state_divider`` ticks after). An arm its bridge reports pushed and compliant
-(fri_status ``pushed``, ``compliant``, ``commanded_position``: experiment 1) is run on what was
-commanded to it until it is back near that command (``_compliance``): no windup, no ringing.
+the stall a late match causes comes before the arms move). Where arm 2 rides on a base, the
+controller is the base's heartbeat (``/base/motion_enable``: true while it runs the task, false
+while it holds, at every change and every ``state_divider`` ticks): the base moves only while it
+hears true, so it starts with the task and stops when the controller stops or dies. An arm its
+bridge reports pushed and compliant (fri_status ``pushed``, ``compliant``, ``commanded_position``:
+experiment 1) is run on what was commanded to it until it is back near that command
+(``_compliance``): no windup, no ringing; a commanded position far from what the controller itself
+commanded is no bridge's, and refused.
+
+Every input has one producer (``producers.<arm>``: the arm's bridge, ``producers.base``: the base;
+vm_msgs_py.producers): while any other publisher is on one of its topics, what is taken from it is
+refused and counted (``rejected_inputs``), both arms and the base hold, and the log names every
+producer.
 """
 
 from __future__ import annotations
@@ -31,21 +39,21 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray
 
-from vm_control.controller_setup import ControllerSetup, declare_and_build
+from vm_control.nodes.controller_setup import ControllerSetup, declare_and_build
 from vm_control.errors import VmError
-from vm_control.state_check import JointStateCheck
-from vm_control.supervisor import SafetySupervisor
+from vm_control.method.state_check import JointStateCheck
+from vm_control.method.supervisor import SafetySupervisor
 from vm_msgs_py.conversions import (arrays_to_joint_state, float64_array_to_msg, joint_state_to_arrays,
                                     matrix_to_pose_stamped, odometry_to_matrix_twist, rotation_to_quaternion,
                                     status_numbers)
 from vm_msgs_py.node_runner import run_node
 from vm_msgs_py.polled import PolledSubscription
+from vm_msgs_py.producers import ProducerCheck
 from vm_msgs_py.serialized import SerializedTemplate
 from vm_msgs_py.tap import TapWriter
 from vm_msgs_py.realtime import make_thread_realtime, name_this_thread, realtime_rest_of_process
@@ -108,13 +116,21 @@ class ControllerNode(Node):
             self.cmd_pubs[key] = self.create_publisher(Float64MultiArray, topic_name('velocity_commands', ns),
                                                        publisher_qos_profile(topic_spec('velocity_commands').qos_kind))
             self.cmd_taps[key] = TapWriter(self, topic_name('velocity_commands', ns))   # the recorder's copy
-        self.base_cmd = None
+        self.base_enable = None
         if s.use_odometry:
             self.supervisor.add_source('base', needs_command_mode=False, stale_after_s=s.odom_timeout_s)
             self.odom_sub = PolledSubscription(self, Odometry, topic_name('base_odom'),
                                                qos_profile(topic_spec('base_odom').qos_kind, depth=STATE_DEPTH))
-            self.base_cmd = self.create_publisher(Twist, topic_name('base_cmd_vel'),
-                                                  publisher_qos_profile(topic_spec('base_cmd_vel').qos_kind))
+            self.base_enable = self.create_publisher(Bool, topic_name('base_motion_enable'),
+                                                     publisher_qos_profile(topic_spec('base_motion_enable').qos_kind))
+        # (label, subscription's check): the one producer of every input (vm_msgs_py.producers)
+        self.producer_checks = {(key, topic): ProducerCheck(self, subs[key].subscription, s.producers[key])
+                                for key, _ in self.arms
+                                for topic, subs in (('joint_states', self.state_subs), ('fri_status', self.status_subs))}
+        if self.odom_sub is not None:
+            self.producer_checks[('base', 'odom')] = ProducerCheck(self, self.odom_sub.subscription, s.producers['base'])
+        self.enabled: bool | None = None  # the base's heartbeat last sent
+        self.beats = 0
         self.holds = 0
         self.state_pubs = {key: self.create_publisher(cls, topic_name(key), qos_profile(topic_spec(key).qos_kind))
                            for key, cls in (('mechanism_reference', JointState), ('mechanism_actual', JointState),
@@ -166,8 +182,14 @@ class ControllerNode(Node):
         except Exception as exc:  # noqa: BLE001 -- reported by the process's main thread, which exits 1
             self.failure = exc
             self.get_logger().fatal(f'control loop failed: {type(exc).__name__}: {exc}')
-            for key in self.cmd_pubs:
-                self.cmd_pubs[key].publish(self.zero[key])   # the bridges hold at once, not at their watchdog
+            self._stop_motion()
+
+    def _stop_motion(self) -> None:
+        """Zero commands and a false motion enable: the bridges and the base hold at once, not at their watchdogs."""
+        for key in self.cmd_pubs:
+            self.cmd_pubs[key].publish(self.zero[key])
+        if self.base_enable is not None:
+            self.base_enable.publish(Bool(data=False))
 
     def _stop_loop(self) -> None:
         self._stop_ticks.set()
@@ -175,9 +197,34 @@ class ControllerNode(Node):
             self._ticks_thread.join(timeout=2.0)
 
     # ---- inputs ----
+    def _take(self, key: str, topic: str, sub: PolledSubscription) -> list:
+        """Every message waiting on ``sub``, or none when its topic has another producer than its own
+        (checked after the take: what was taken came while the check held); refused ones are counted."""
+        taken = list(iter(sub.take, None))
+        check = self.producer_checks[(key, topic)]
+        problem = check.check()
+        if self.supervisor.fault(f'{key} {topic}', problem):
+            self._say_producer(problem, check)
+        if problem and taken:
+            if check.foreign:                 # another producer's messages among them: counted
+                check.refuse(len(taken))
+                self.rejected += len(taken)
+            return []                         # (no producer named yet: a wait at start-up, not counted)
+        return taken
+
+    def _say_producer(self, problem: str, check: ProducerCheck) -> None:
+        log = self.get_logger()
+        if not problem:
+            log.info(f'{check.topic}: served by {check.latched[0]} alone')
+        elif check.foreign:
+            log.error(f'{problem}: both arms and the base held (refused so far: {check.refused})')
+        else:
+            log.info(f'waiting for the producer: {problem}')
+
     def _take_joint_states(self) -> None:
         """Check every joint state that arrived since the last tick; the newest good one is the state."""
-        taken = [(key, arm, got) for key, arm in self.arms for got in iter(self.state_subs[key].take, None)]
+        taken = [(key, arm, got) for key, arm in self.arms
+                 for got in self._take(key, 'joint_states', self.state_subs[key])]
         if not taken:
             return
         now_ns, mono_s = time.time_ns(), time.monotonic()
@@ -187,17 +234,17 @@ class ControllerNode(Node):
 
     def _joint_state(self, key: str, arm, msg: JointState, arrival_s: float, clock_s: float) -> None:
         stamp = msg.header.stamp
-        stamp_s = stamp.sec + stamp.nanosec * 1e-9 if stamp.sec or stamp.nanosec else None
+        stamp_s = stamp.sec + stamp.nanosec * 1e-9
         try:
             q, _, _ = joint_state_to_arrays(msg, arm.model.joint_names)
             arm.model.check_q(q, f'{key} joint_states')
-            self.state_checks[key].check(q, clock_s if stamp_s is None else stamp_s)
+            self.state_checks[key].check(q, stamp_s)
         except (VmMsgsError, ValueError) as exc:      # ImplausibleStateError is a ValueError
             self.rejected += 1
             self.supervisor.rejected(key, f'bad joint state rejected: {exc}')
             self.get_logger().error(f'{key}: joint state rejected: {exc}', throttle_duration_sec=1.0)
             return
-        problem = '' if stamp_s is None else self.state_checks[key].stamp_problem(stamp_s, clock_s)
+        problem = self.state_checks[key].stamp_problem(stamp_s, clock_s)
         if problem:                                   # no news about the arm now: not fresh
             self.stale_states += 1
             self.get_logger().error(f'{key}: joint state not taken as fresh: {problem}', throttle_duration_sec=1.0)
@@ -209,17 +256,17 @@ class ControllerNode(Node):
             self.get_logger().info(f'{key} back within {RETRACK_RAD} rad of its command: tracked again')
         if key not in self.commanded or key not in self.q_pred:
             self.q_pred[key] = q
-        self.q_stamp_s[key] = clock_s if stamp_s is None else stamp_s
+        self.q_stamp_s[key] = stamp_s
         self.fresh.add(key)
         self.supervisor.arrived(key, arrival_s)
 
     def _take_status_and_odometry(self) -> None:
         for key, sub in self.status_subs.items():
-            for got in iter(sub.take, None):
+            for got in self._take(key, 'fri_status', sub):
                 self._fri_status(key, got.msg)
         if self.odom_sub is not None:
             now_ns, mono_s = time.time_ns(), time.monotonic()
-            for got in iter(self.odom_sub.take, None):
+            for got in self._take('base', 'odom', self.odom_sub):
                 self._odometry(got.msg, mono_s - got.age_s(now_ns))
 
     def _fri_status(self, key: str, msg: DiagnosticArray) -> None:
@@ -254,13 +301,26 @@ class ControllerNode(Node):
                 self.commanded.add(key)
                 self.get_logger().info(f'{key} pushed, compliant: commanded, not tracked')
             q_cmd = status_numbers(commanded, len(self.q_pred[key])) if key in self.q_pred else None
-            if q_cmd is not None:
+            if q_cmd is not None and self._plausible_command(key, q_cmd):
                 self.q_pred[key] = q_cmd
         elif not compliant and key in self.commanded:
             self.commanded.discard(key)
             if key in self.q:
                 self.q_pred[key] = self.q[key]
             self.get_logger().info(f'{key} stiff again: tracked on its measured state')
+
+    def _plausible_command(self, key: str, q_cmd: np.ndarray) -> bool:
+        """The bridge's commanded position integrates this controller's own commands: far from where they
+        took the arm (``q_pred``), it is no bridge's -- refused, counted, and both arms held."""
+        off = float(np.abs(q_cmd - self.q_pred[key]).max())
+        if off <= STATUS_COMMAND_TOLERANCE_RAD:
+            return True
+        self.rejected += 1
+        why = (f'fri_status commanded_position {off:.3f} rad from what the controller commanded '
+               f'(tolerance {STATUS_COMMAND_TOLERANCE_RAD} rad): not taken')
+        self.supervisor.rejected(key, why)
+        self.get_logger().error(f'{key}: {why}', throttle_duration_sec=1.0)
+        return False
 
     def _odometry(self, msg: Odometry, arrival_s: float) -> None:
         try:
@@ -288,6 +348,7 @@ class ControllerNode(Node):
             self.q_pred[key] = self.q_pred[key] + self.dq_sent.get(key, 0.0) * dt
         self.fresh.clear()
         decision = self.supervisor.tick(now)
+        self._heartbeat(decision.run)
         if not decision.run:
             self._hold(decision.reason, decision.changed)
             return
@@ -335,12 +396,19 @@ class ControllerNode(Node):
         self.cmd_taps[key].add(data)
         self.commands_published += key == 'arm2'      # both arms get one each tick, arm 2 last
 
+    def _heartbeat(self, run: bool) -> None:
+        """The base's motion enable: at once when it changes, else every ``state_divider`` ticks."""
+        if self.base_enable is None:
+            return
+        self.beats += 1
+        if run != self.enabled or self.beats % self.setup.state_divider == 0:
+            self.base_enable.publish(Bool(data=run))
+            self.enabled = run
+
     def _hold(self, reason: str, changed: bool) -> None:
         self._command('arm1', self.zero['arm1'])
         self._command('arm2', self.zero['arm2'])
         self.dq_sent.clear()
-        if self.base_cmd is not None and (changed or self.holds % self.setup.state_divider == 0):
-            self.base_cmd.publish(Twist())        # the base waits for the arms
         self.holds += 1
         if changed:
             self.get_logger().warning(f'safety stop, both arms held (zero velocity): {reason}')
@@ -381,6 +449,7 @@ class ControllerNode(Node):
     def destroy_node(self) -> None:
         if hasattr(self, '_stop_ticks'):
             self._stop_loop()
+            self._stop_motion()
         for tap in self.cmd_taps.values():
             tap.close()              # the recorder gets the last commands too
         for sub in (*self.state_subs.values(), *self.status_subs.values(), self.odom_sub):
@@ -437,6 +506,9 @@ def _controller_process() -> ControllerNode:
 
 # [rad] a pushed arm back this close to its command (every joint) is tracked on its measured state again
 RETRACK_RAD = 0.005
+# [rad] how far a bridge's commanded_position may be from what the controller commanded: the bridge's
+# clamps and the status's delay (a few cycles at <= 2 rad/s: < 0.02 rad) fit; a forged q + 0.2 does not
+STATUS_COMMAND_TOLERANCE_RAD = 0.05
 # the tick thread must not wait a default 5 ms for the GIL whenever the executor thread has work
 GIL_SWITCH_INTERVAL_S = 0.0005
 
