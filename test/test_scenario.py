@@ -1,5 +1,6 @@
 """vm_control.method.scenario: the shipped scenarios load and close their chains; the closure reference and its
-velocity; every kind of bad file gives one ConfigError naming the file, the key path, expected and got."""
+velocity; every kind of bad file gives one ConfigError naming the file, the key path, expected and got; every
+number is refused outside its physical bound (the message names file, key, bound and value)."""
 
 from __future__ import annotations
 
@@ -7,12 +8,14 @@ import copy
 import math
 import pathlib
 import re
+import tempfile
 from typing import Callable
 
 import numpy as np
 import pytest
 import yaml
 from conftest import CONFIG
+from hypothesis import given, settings, strategies as st
 from vm_description.base_motion import BaseCircle
 
 from vm_control.errors import ConfigError
@@ -196,7 +199,7 @@ BAD = {
     'unknown_priority': (set_in(('controller', 'priority'), 'lexicographic'),
                          r"controller.priority: expected one of \('extended', 'strict'\), got 'lexicographic'"),
     'non_positive_weight': (set_in(('controller', 'weights', 'arm2'), -1.0),
-                            r'controller.weights.arm2: weights must be > 0, got \[-1.0'),
+                            r'controller.weights.arm2: expected 0.001 to 1000 \[-\], got -1'),
     'limit_margin_below_a_step': (set_in(('controller', 'limit_margin'), 0.001),
                                   r'controller.limit_margin: must exceed dq_max \* dt .* got 0.001'),
     'base_on_a_mobile_arm': (set_in(('arms', 'arm2', 'base'), {'xyz': [0, 0, 0]}),
@@ -207,6 +210,21 @@ BAD = {
         {'name': 'move', 'duration_s': 1.0, 'delta': [0.1, 0.0]}]}),
         r"trajectory: drives 2 task coordinates, the mechanism task 'joints' has 3"),
     'urdf_and_joints': (set_in(('mechanism', 'urdf'), 'x.urdf'), r'mechanism.urdf: give either joints or urdf'),
+    # checked by the objects themselves, once without the file or under another key: named here now
+    'unknown_base_heading': (set_in(('arms', 'arm2', 'mobile_base', 'motion', 'heading'), 'sideways'),
+                             r"arms.arm2.mobile_base.motion.heading: expected one of \('fixed', 'tangent'\), "
+                             r"got 'sideways'"),
+    'zero_axis': (lambda d: d['mechanism']['joints'][0].update(axis=[0.0, 0.0, 0.0]),
+                  r'mechanism.joints\[0\].axis: expected a non-zero direction, got \[0.0, 0.0, 0.0\]'),
+    'helical_without_pitch': (lambda d: d['mechanism']['joints'][1].update(type='helical'),
+                              r'mechanism.joints\[1\].pitch: a helical joint needs a non-zero pitch, '
+                              r'-1 to 1 \[m/rad\]'),
+    'limits_crossed': (lambda d: d['mechanism']['joints'][2].update(lower=0.2, upper=-0.2),
+                       r'mechanism.joints\[2\].upper: expected above lower \(0.2\), got -0.2'),
+    'phases_of_two_lengths': (set_in(('trajectory',), {'type': 'phased', 'phases': [
+        {'name': 'a', 'duration_s': 1.0, 'delta': [0.0, 0.0, 0.1]}, {'name': 'b', 'duration_s': 1.0, 'delta': [0.1]}]}),
+        r'trajectory.phases: give delta \(the same length\)'),
+    'keys_of_mixed_types': (lambda d: d.update({1: 'x', 'typo': 2}), r"top level: unknown key\(s\) \[1, 'typo'\]"),
 }
 
 
@@ -298,6 +316,141 @@ def test_broken_arm_urdf_names_scenario_and_key(tmp_path) -> None:
 
 
 def test_unreachable_grasp_is_refused_at_initial_configuration(tmp_path) -> None:
-    sc = load_scenario(variant(tmp_path, set_in(('arms', 'arm2', 'mobile_base', 'start'), [5.0, 0.0, math.pi])))
-    with pytest.raises(ConfigError, match='arm 2 cannot reach the grasp pose from arm2.q_init'):
+    path = variant(tmp_path, set_in(('arms', 'arm2', 'mobile_base', 'start'), [5.0, 0.0, math.pi]))
+    sc = load_scenario(path)
+    with pytest.raises(ConfigError, match='arm 2 cannot reach the grasp pose from arm2.q_init') as info:
         sc.initial_configuration()
+    assert str(info.value).startswith(f'{path}: arms.arm2.q_init: '), str(info.value)
+
+
+# --- physical bounds: every number of a scenario is refused outside its range ---------------
+
+EXP2 = SCENARIOS / 'exp2_dual_lwr_hold.yaml'
+EXP2_DICT = yaml.safe_load(EXP2.read_text())
+ARM2_MOTION = ('arms', 'arm2', 'mobile_base', 'motion')
+JOINT0 = ('mechanism', 'joints', 0)
+PERTURBATION0 = ('perturbations', 0)
+
+def dotted(keys: tuple) -> str:
+    """('a', 'b', 0, 'c') -> 'a.b[0].c', as the messages write key paths."""
+    return ''.join(f'[{k}]' if isinstance(k, int) else f'.{k}' for k in keys).lstrip('.')
+
+
+# (scenario, key path, value written there, the key path the message names, the bound as it reads)
+OUT_OF_BOUNDS = [
+    (SIM, ARM2_MOTION + ('radius',), 1e300, None, '0 to 10 [m]'),
+    (SIM, ARM2_MOTION + ('period_s',), 0.01, None, '0.1 to 3600 [s]'),
+    (SIM, ARM2_MOTION + ('ramp_s',), 4000, None, '0 to 3600 [s]'),
+    (SIM, ARM2_MOTION + ('center_direction',), 7.0, None, '-6.28319 to 6.28319 [rad]'),
+    (SIM, ('arms', 'arm2', 'mobile_base', 'start'), [1.5, 11.0, 0.0], 'arms.arm2.mobile_base.start[1]',
+     '-10 to 10 [m]'),
+    (SIM, ('arms', 'arm2', 'mobile_base', 'start'), [1.5, 0.0, 10.0], 'arms.arm2.mobile_base.start[2]',
+     '-6.28319 to 6.28319 [rad]'),
+    (SIM, ('arms', 'arm1', 'base', 'xyz'), [0.0, 0.0, 1e300], 'arms.arm1.base.xyz[2]', '-10 to 10 [m]'),
+    (SIM, ('arms', 'arm1', 'q_init'), [0.0, 1e6, 0, 0, 0, 0, 0], 'arms.arm1.q_init[1]', '-6.28319 to 6.28319 [rad]'),
+    (SIM, ('grasp', 'T02', 'rpy'), [-100.0, 0.0, 0.0], 'grasp.T02.rpy[0]', '-6.28319 to 6.28319 [rad]'),
+    (SIM, JOINT0 + ('axis',), [0.0, 0.0, 5000.0], 'mechanism.joints[0].axis[2]', '-1000 to 1000 [-]'),
+    (SIM, JOINT0 + ('xyz',), [20.0, 0.0, 0.0], 'mechanism.joints[0].xyz[0]', '-10 to 10 [m]'),
+    (SIM, JOINT0 + ('upper',), 50.0, None, '-10 to 10 [m]'),
+    (SIM, JOINT0 + ('pitch',), 2.0, None, '-1 to 1 [m/rad]'),
+    (SIM, ('mechanism', 'q_init'), [0.0, 0.0, 11.0], 'mechanism.q_init[2]', '-10 to 10 [m]'),
+    (SIM, ('trajectory', 'radius'), -0.05, None, '0 to 10 [m]'),
+    (SIM, ('trajectory', 'z_amplitude'), 11.0, None, '-10 to 10 [m]'),
+    (SIM, ('trajectory', 'z_period_s'), 1e9, None, '0.1 to 3600 [s]'),
+    (SIM, ('trajectory', 'ramp_s'), -1.0, None, '0 to 3600 [s]'),
+    (SIM, ('controller', 'rate_hz'), 20000, None, '1 to 10000 [Hz]'),
+    (SIM, ('controller', 'gains', 'closure_ko'), 5000.0, None, '0 to 1000 [1/s]'),
+    (SIM, ('controller', 'damping', 'sigma_threshold'), -0.1, None, '0 to 1 [-]'),
+    (SIM, ('controller', 'nullspace', 'limit_gain'), 1e4, None, '0 to 1000 [1/s]'),
+    (SIM, ('controller', 'limit_margin'), 2.0, None, '0 to 0.5 [rad]'),
+    (SIM, ('controller', 'weights', 'mechanism'), 1e6, None, '0.001 to 1000 [-]'),
+    (SIM, ('controller', 'weights', 'arm1'), [1.0] * 6 + [1e-9], 'controller.weights.arm1[6]', '0.001 to 1000 [-]'),
+    (EXP2, PERTURBATION0 + ('amplitude_rad_s',), 50.0, None, '-10 to 10 [rad/s]'),
+    (EXP2, PERTURBATION0 + ('frequency_hz',), 1e5, None, '0 to 100 [Hz]'),
+    (EXP2, PERTURBATION0 + ('start_s',), -1.0, None, '0 to 3600 [s]'),
+    (EXP2, ('trajectory', 'phases', 1, 'duration_s'), 1e5, None, '0.001 to 3600 [s]'),
+    (EXP2, ('trajectory', 'phases', 1, 'delta'), [0.0, 0.0, -20.0], 'trajectory.phases[1].delta[2]', '-10 to 10 [m]'),
+]
+
+
+def written(tmp_path: pathlib.Path, base: pathlib.Path, keys: tuple, value, name: str = 'bounds.yaml') -> pathlib.Path:
+    data = copy.deepcopy(SIM_DICT if base == SIM else EXP2_DICT)
+    set_in(keys, value)(data)
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+@pytest.mark.parametrize('base, keys, value, named, bound', OUT_OF_BOUNDS,
+                         ids=[named or dotted(keys) for _, keys, _, named, _ in OUT_OF_BOUNDS])
+def test_a_number_outside_its_bound_is_refused_naming_file_key_bound_and_value(tmp_path, base, keys, value, named,
+                                                                                 bound) -> None:
+    path = written(tmp_path, base, keys, value)
+    shown = value[int(named.rsplit('[', 1)[1].rstrip(']'))] if isinstance(value, list) else value
+    assert load_error(path) == f'{path}: {named or dotted(keys)}: expected {bound}, got {float(shown):g}'
+
+
+def test_the_shipped_scenarios_lie_inside_the_bounds() -> None:
+    """Loading checks every bound; the values the tests above push out are the shipped ones inside."""
+    for path in sorted(SCENARIOS.glob('*.yaml')):
+        load_scenario(path)
+    assert SIM_DICT['controller']['rate_hz'] == 500 and SIM_DICT['trajectory']['radius'] == 0.05
+
+
+# key path -> (bound, how the loaded scenario holds the value)
+BOUNDED = {
+    ('trajectory', 'radius'): ((0.0, 10.0), lambda sc: sc.trajectory.radius),
+    ARM2_MOTION + ('period_s',): ((0.1, 3600.0), lambda sc: sc.mobile_base.motion.period_s),
+    ('controller', 'gains', 'task_kp'): ((0.0, 1000.0), lambda sc: sc.controller.gains.task_kp),
+    ('controller', 'damping', 'damping_max'): ((0.0, 1.0), lambda sc: sc.controller.damping.damping_max),
+    ('arms', 'arm1', 'base', 'xyz', 1): ((-10.0, 10.0), lambda sc: sc.arm1.T_world_base[1, 3]),
+}
+FINITE = {'allow_nan': False, 'allow_infinity': False}
+
+
+@settings(max_examples=120, deadline=None, derandomize=True)
+@given(st.data())
+def test_random_finite_values_are_refused_outside_the_bound_and_taken_inside(data) -> None:
+    keys = data.draw(st.sampled_from(sorted(BOUNDED, key=str)))
+    (lower, upper), held = BOUNDED[keys]
+    inside = data.draw(st.booleans())
+    if inside:
+        value = data.draw(st.floats(lower, upper, **FINITE))
+    else:
+        value = data.draw(st.floats(max_value=lower, exclude_max=True, **FINITE)
+                          | st.floats(min_value=upper, exclude_min=True, **FINITE))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = written(pathlib.Path(tmp), SIM, keys, value)
+        if inside:
+            assert held(load_scenario(path)) == value
+        else:
+            assert load_error(path) == f'{path}: {dotted(keys)}: expected {lower:g} to {upper:g} [{_unit(keys)}], ' \
+                                       f'got {value:g}'
+
+
+def _unit(keys: tuple) -> str:
+    return {'radius': 'm', 'period_s': 's', 'task_kp': '1/s', 'damping_max': '-'}.get(keys[-1], 'm')
+
+
+# --- hostile files: one ConfigError naming file and key, never a traceback -------------------
+
+def test_a_400_digit_integer_is_refused_naming_file_key_and_the_64_bit_bound(tmp_path) -> None:
+    path = tmp_path / 'digits.yaml'
+    path.write_text(SIM.read_text().replace('rate_hz: 500', 'rate_hz: ' + '9' * 400))
+    message = load_error(path)
+    assert message.startswith(f'{path}: controller.rate_hz: integer ') and '(400 characters)' in message
+    assert 'out of the 64-bit range (|n| < 2^63' in message and '9' * 100 not in message, message
+
+
+def test_a_5000_deep_list_is_refused_naming_file_and_key(tmp_path) -> None:
+    path = tmp_path / 'deep.yaml'
+    path.write_text(SIM.read_text().replace('description: ', 'description: ' + '[' * 5000 + ']' * 5000 + ' #'))
+    message = load_error(path)
+    assert message.startswith(f'{path}: description[0][0]') and 'nested deeper than 64 levels' in message, message
+    assert len(message) < 300, message
+
+
+def test_an_overflowing_float_is_refused_naming_file_key_and_bound(tmp_path) -> None:
+    path = tmp_path / 'overflow.yaml'
+    path.write_text(SIM.read_text().replace('radius: 0.05\n', 'radius: 1e400\n'))
+    assert load_error(path).startswith(f"{path}: trajectory.radius: '1e400' overflows a 64-bit float (|x| <= 1.8e308")

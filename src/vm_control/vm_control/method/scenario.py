@@ -4,7 +4,41 @@
     sc = load_scenario('config/scenarios/sim_lwr_pa10_mobile.yaml')
     vr = sc.virtual_robot
 
-Every key is checked (see ``config_reader``); the format is documented in config/scenarios/README.md.
+Every key is checked (see ``config_reader``) and every number is refused outside its physical range
+(the bounds below); the YAML itself is read by ``vm_description.yaml_files`` (YAML 1.2, no key twice).
+The format is shown by the commented shipped scenarios (``config/scenarios/*.yaml``; the README's
+"Scenarios" section lists them); in short, with units and bounds ([a, b]: both ends allowed)::
+
+    name, description                       strings
+    arms.arm1 / arms.arm2:
+      robot                                 lwr4 | pa10 | pa10_set_b | a URDF path
+      namespace                             string (default: the arm's key)
+      q_init                                [rad] one per joint, [-2pi, 2pi] and inside the URDF limits
+      base: {xyz, rpy}                      [m] [-10, 10], [rad] [-2pi, 2pi] (not for an arm on a mobile base)
+      mobile_base (arm2 only):
+        robot                               xr4000
+        start                               x, y [m] [-10, 10], theta [rad] [-2pi, 2pi]
+        motion: {type: still} | {type: circle, radius [m] [0, 10], period_s [s] [0.1, 3600],
+                 center_direction [rad] [-2pi, 2pi], heading: fixed | tangent, ramp_s [s] [0, 3600]}
+    grasp: {T01: {xyz, rpy}, T02: {xyz, rpy}}
+    mechanism:
+      task                                  joints | position
+      joints: [{name, type: prismatic | revolute | helical, axis: x|y|z|-x|-y|-z or 3 numbers
+                [-1000, 1000] (normalised), xyz, rpy, pitch [m/rad] [-1, 1] (helical, not 0),
+                lower, upper [m] [-10, 10] (prismatic) or [rad] [-1000, 1000]}]    or  urdf, tip_frame
+      tip: {xyz, rpy}
+      q_init                                per joint as its lower / upper
+    trajectory: {type: wool_winding, radius [m] [0, 10], period_s [s] [0.1, 3600], z_amplitude [m]
+                 [-10, 10], z_period_s [s] [0.1, 3600], ramp_s [s] [0, 3600], clockwise: bool}
+              | {type: phased, phases: [{name, duration_s [s] [0.001, 3600], delta: per task coordinate,
+                 [m] [-10, 10] or [rad] [-1000, 1000]}]}
+    perturbations: [{arm, joints, amplitude_rad_s [rad/s] [-10, 10], frequency_hz [Hz] [0, 100],
+                     phase, start_s [s] [0, 3600], duration_s [s] [0.001, 3600]}]
+    controller: rate_hz [Hz] [1, 10000], priority: extended | strict, gains.{task_kp, closure_kp,
+                closure_ko} [1/s] [0, 1000], weights.{arm1, mechanism, arm2} [-] [0.001, 1000] (one or
+                one per joint), damping.{sigma_threshold, damping_max} [-] [0, 1],
+                nullspace.{rest_gain, limit_gain} [1/s] [0, 1000], limit_margin [rad] [0, 0.5]
+    launch                                  the node suite (vm_control.tools.launch_spec)
 """
 
 from __future__ import annotations
@@ -20,7 +54,7 @@ from vm_description.frames import pose
 from vm_description.robots import ArmModel, MobileBaseModel, load_arm, load_mobile_base
 
 from vm_description.yaml_files import load_yaml
-from vm_control.method.config_reader import Section
+from vm_control.method.config_reader import Bound, Section
 from vm_control.method.controller import Gains, NullSpaceSettings, VmController
 from vm_control.errors import ConfigError
 from vm_control.method.frames import inverse, orientation_error
@@ -30,6 +64,27 @@ from vm_control.method.mechanism import JOINT_TYPES, MechanismJoint, VirtualMech
 from vm_control.method.perturbation import VelocityPerturbation
 from vm_control.method.trajectories import Phase, PhasedMotion, WoolWinding
 from vm_control.method.virtual_robot import VirtualRobot
+
+# The physical range of every number of a scenario (both ends allowed): generous for any cell of two
+# arms and a mobile base, tight enough that a typo of a few orders of magnitude (1e300, 5000 for 0.5)
+# is refused at load instead of driving the arms.
+LENGTH = Bound(-10.0, 10.0, 'm')             # positions, offsets, task displacements in a cell
+RADIUS = Bound(0.0, 10.0, 'm')               # circles of the base and of the wool winding
+ANGLE = Bound(-2.0 * math.pi, 2.0 * math.pi, 'rad')   # orientations (rpy, theta, direction); arm joints
+TRAVEL = Bound(-1000.0, 1000.0, 'rad')       # a virtual revolute or helical joint may turn many times (a spool)
+PERIOD = Bound(0.1, 3600.0, 's')             # once round: faster than 0.1 s no arm follows
+DURATION = Bound(0.001, 3600.0, 's')         # a phase or a perturbation window (> 0)
+TIME = Bound(0.0, 3600.0, 's')               # ramps and start offsets
+RATE = Bound(1.0, 10000.0, 'Hz')             # the control rate
+GAIN = Bound(0.0, 1000.0, '1/s')             # P gains (1000: a 1 ms time constant)
+SINGULAR = Bound(0.0, 1.0, '-')              # sigma_min threshold and damping of J W^-1/2
+WEIGHT = Bound(1e-3, 1e3, '-')               # diagonal of W: a relative weighting
+MARGIN = Bound(0.0, 0.5, 'rad')              # joint-limit margin
+JOINT_SPEED = Bound(-10.0, 10.0, 'rad/s')    # no joint of the suite's arms moves faster than ~2.3 rad/s
+FREQUENCY = Bound(0.0, 100.0, 'Hz')          # perturbation (0: constant)
+DIRECTION = Bound(-1000.0, 1000.0, '-')      # components of a joint axis (normalised)
+PITCH = Bound(-1.0, 1.0, 'm/rad')            # helical joint lead per radian
+HEADINGS = ('fixed', 'tangent')
 
 _AXES = {'x': (1.0, 0.0, 0.0), 'y': (0.0, 1.0, 0.0), 'z': (0.0, 0.0, 1.0),
          '-x': (-1.0, 0.0, 0.0), '-y': (0.0, -1.0, 0.0), '-z': (0.0, 0.0, -1.0)}
@@ -76,19 +131,25 @@ class ControllerSettings:
 
     def problems(self, vr: VirtualRobot) -> list[tuple[str, str]]:
         """(key, message) for every value that cannot work with this virtual robot."""
-        found = []
-        if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 10000.0):
-            found.append(('rate_hz', f'expected 1 to 10000 [Hz], got {self.rate_hz}'))
+        found = [(key, f'expected {bound}, got {value:g}') for key, value, bound in self._numbers()
+                 if value not in bound]
         if self.priority not in PRIORITIES:
             found.append(('priority', f'expected one of {PRIORITIES}, got {self.priority!r}'))
         weights = np.asarray(self.weights, dtype=float)
-        if weights.shape != (vr.p,) or not np.all(np.isfinite(weights)) or not np.all(weights > 0.0):
-            found.append(('weights', f'expected {vr.p} finite values > 0, got {weights.tolist()}'))
+        if weights.shape != (vr.p,) or not all(float(w) in WEIGHT for w in weights.reshape(-1)):
+            found.append(('weights', f'expected {vr.p} values, each {WEIGHT}, got {weights.tolist()}'))
         fastest = float(np.max(np.concatenate([vr.dq_max[vr.s1], vr.dq_max[vr.s2]])))
         if not found and not self.limit_margin > fastest / self.rate_hz:
             found.append(('limit_margin', f'must exceed dq_max * dt = {fastest / self.rate_hz:.4g} rad so that no '
                                           f'step crosses a limit, got {self.limit_margin}'))
         return found
+
+    def _numbers(self) -> list[tuple[str, float, Bound]]:
+        """(key, value, bound) of every bounded scalar setting (the reader and the overrides check these)."""
+        return [('rate_hz', self.rate_hz, RATE), ('limit_margin', self.limit_margin, MARGIN),
+                *((f'gains.{k}', getattr(self.gains, k), GAIN) for k in ('task_kp', 'closure_kp', 'closure_ko')),
+                *((f'damping.{k}', getattr(self.damping, k), SINGULAR) for k in ('sigma_threshold', 'damping_max')),
+                *((f'nullspace.{k}', getattr(self.nullspace, k), GAIN) for k in ('rest_gain', 'limit_gain'))]
 
 
 @dataclass
@@ -150,7 +211,10 @@ class Scenario:
     def initial_configuration(self) -> tuple[np.ndarray, np.ndarray]:
         """(q1, q2) at t = 0: arm 1 as given, arm 2 solved so that both hold the object at q0_init."""
         T_ref, _ = self.closure_reference(0.0)
-        q2 = close_chain(self.virtual_robot, self.arm1.q_init, self.q0_init, T_ref, self.arm2.q_init)
+        try:
+            q2 = close_chain(self.virtual_robot, self.arm1.q_init, self.q0_init, T_ref, self.arm2.q_init)
+        except ConfigError as exc:
+            raise ConfigError(f'{self.path}: arms.arm2.q_init: {exc}') from None
         return self.arm1.q_init.copy(), q2
 
 
@@ -178,7 +242,8 @@ def load_scenario(path: str | pathlib.Path) -> Scenario:
     """Read and check a scenario file; build the robots, the mechanism and the virtual robot.
 
     Raises:
-        ConfigError: the file is missing, is not YAML, or any key is unknown, missing or of the wrong type.
+        ConfigError: the file is missing, is not YAML, or any key is unknown, missing, of the wrong type or,
+            for a number, outside its bound (module docstring); the message names the file and the key.
     """
     path = pathlib.Path(path)
     raw = load_yaml(path, 'scenario')
@@ -201,7 +266,7 @@ def load_scenario(path: str | pathlib.Path) -> Scenario:
         grasp.done()
     mechanism, q0_init = _read_mechanism(top.section('mechanism'), path.parent)
     vr = VirtualRobot(arm1.model, mechanism, arm2.model, T01, T02)
-    trajectory = _read_trajectory(top.section('trajectory'))
+    trajectory = _read_trajectory(top.section('trajectory'), _task_bounds(mechanism))
     if trajectory.dim != mechanism.task_dim:
         raise ConfigError(f'{path}: trajectory: drives {trajectory.dim} task coordinates, the mechanism task '
                           f'{mechanism.task!r} has {mechanism.task_dim}')
@@ -225,12 +290,11 @@ def _read_perturbation(s: Section, trajectory, joints_of: dict[str, int]) -> Vel
     if not joints or not all(isinstance(j, int) and not isinstance(j, bool) and 0 <= j < n for j in joints) \
             or len(set(joints)) != len(joints):
         raise s.error('joints', f'expected distinct joint indices 0..{n - 1}, got {joints!r}')
-    amplitude = s.get('amplitude_rad_s', (float, list))
-    amplitude = np.full(len(joints), amplitude) if isinstance(amplitude, float) else s.vector('amplitude_rad_s',
-                                                                                              len(joints))
-    frequency = s.get('frequency_hz', float, 0.0)
-    if frequency < 0.0:
-        raise s.error('frequency_hz', f'expected >= 0 [Hz], got {frequency}')
+    if isinstance(s.get('amplitude_rad_s', (float, list)), float):
+        amplitude = np.full(len(joints), s.number('amplitude_rad_s', JOINT_SPEED))
+    else:
+        amplitude = s.vector('amplitude_rad_s', len(joints), bound=JOINT_SPEED)
+    frequency = s.number('frequency_hz', FREQUENCY, 0.0)
     phase = s.get('phase', str)
     if not isinstance(trajectory, PhasedMotion):
         raise s.error('phase', 'perturbations are tied to a phase of a phased trajectory; this one has none')
@@ -238,9 +302,9 @@ def _read_perturbation(s: Section, trajectory, joints_of: dict[str, int]) -> Vel
         start, end = trajectory.phase_window(phase)
     except KeyError:
         raise s.error('phase', f'no such phase, expected one of {[ph.name for ph in trajectory.phases]}') from None
-    offset = s.get('start_s', float, 0.0)
-    duration = s.get('duration_s', float, end - start - offset)
-    if not (0.0 <= offset and duration > 0.0 and start + offset + duration <= end + 1e-9):
+    offset = s.number('start_s', TIME, 0.0)
+    duration = s.number('duration_s', DURATION, end - start - offset)
+    if not (duration > 0.0 and start + offset + duration <= end + 1e-9):
         raise s.error('duration_s', f'the window start_s {offset:g} + duration_s {duration:g} must lie inside '
                       f'the {phase!r} phase ({end - start:g} s)')
     s.done()
@@ -252,9 +316,14 @@ def _read_pose(section: Section, key: str, default: np.ndarray) -> np.ndarray:
     sub = section.section(key, required=False)
     if sub is None:
         return default
-    T = pose(sub.vector('xyz', 3, np.zeros(3)), sub.vector('rpy', 3, np.zeros(3)))
+    T = _read_offset(sub)
     sub.done()
     return T
+
+
+def _read_offset(s: Section) -> np.ndarray:
+    """The 4x4 of a section's ``xyz`` [m] and ``rpy`` [rad] (both optional, zero)."""
+    return pose(s.vector('xyz', 3, np.zeros(3), bound=LENGTH), s.vector('rpy', 3, np.zeros(3), bound=ANGLE))
 
 
 def _in_key(s: Section, key: str, load, *args):
@@ -265,10 +334,22 @@ def _in_key(s: Section, key: str, load, *args):
         raise s.error(key, str(exc)) from exc
 
 
+def _built(s: Section, build, *args, **kwargs):
+    """Build an object from a section's values; its own ConfigError gets the file and section path in front.
+
+    Why: the objects check themselves (WoolWinding, BaseCircle, ...) without knowing the file they came
+    from; the reader checks the same first, so this names the place of whatever it did not foresee.
+    """
+    try:
+        return build(*args, **kwargs)
+    except ConfigError as exc:
+        raise s.here(str(exc)) from exc
+
+
 def _read_arm(s: Section, key: str, on_base: MobileBaseSetup | None = None) -> ArmSetup:
     model = _in_key(s, 'robot', load_arm, s.get('robot', str))
     namespace = s.get('namespace', str, key)
-    q_init = s.vector('q_init', model.nq)
+    q_init = s.vector('q_init', model.nq, bound=ANGLE)
     try:
         model.check_q(q_init)
     except ValueError as exc:
@@ -291,22 +372,27 @@ def _read_arm(s: Section, key: str, on_base: MobileBaseSetup | None = None) -> A
 
 def _read_mobile_base(s: Section) -> MobileBaseSetup:
     model = _in_key(s, 'robot', load_mobile_base, s.get('robot', str, 'xr4000'))
-    start = s.vector('start', 3)
+    start = s.vector('start', 3, bound=(LENGTH, LENGTH, ANGLE))
     motion_s = s.section('motion', required=False)
     motion: BaseCircle | BaseStill = BaseStill()
     if motion_s is not None:
         kind = motion_s.get('type', str)
         if kind == 'circle':
-            motion = BaseCircle(radius=motion_s.get('radius', float, 0.1),
-                                period_s=motion_s.get('period_s', float, 30.0),
-                                center_direction=motion_s.get('center_direction', float, np.pi / 2.0),
-                                heading=motion_s.get('heading', str, 'fixed'),
-                                ramp_s=motion_s.get('ramp_s', float, 2.0))
+            motion = _read_base_circle(motion_s)
         elif kind != 'still':
             raise motion_s.error('type', f"expected 'circle' or 'still', got {kind!r}")
         motion_s.done()
     s.done()
     return MobileBaseSetup(model=model, start=start, motion=motion)
+
+
+def _read_base_circle(s: Section) -> BaseCircle:
+    heading = s.get('heading', str, 'fixed')
+    if heading not in HEADINGS:
+        raise s.error('heading', f'expected one of {HEADINGS}, got {heading!r}')
+    return _built(s, BaseCircle, radius=s.number('radius', RADIUS, 0.1), period_s=s.number('period_s', PERIOD, 30.0),
+                  center_direction=s.number('center_direction', ANGLE, np.pi / 2.0), heading=heading,
+                  ramp_s=s.number('ramp_s', TIME, 2.0))
 
 
 def _read_mechanism(s: Section, base_dir: pathlib.Path) -> tuple[VirtualMechanism, np.ndarray]:
@@ -317,105 +403,127 @@ def _read_mechanism(s: Section, base_dir: pathlib.Path) -> tuple[VirtualMechanis
         mechanism = _in_key(s, 'urdf', VirtualMechanism.from_urdf, str(base_dir / s.get('urdf', str)),
                             s.get('tip_frame', str, 'tip'), task)
     else:
-        joints = []
-        for j in s.sections('joints'):
-            jname = j.get('name', str)
-            jtype = j.get('type', str)
-            if jtype not in JOINT_TYPES:
-                raise j.error('type', f'expected one of {JOINT_TYPES}, got {jtype!r}')
-            axis_value = j.get('axis', (str, list))
-            if isinstance(axis_value, str):
-                if axis_value not in _AXES:
-                    raise j.error('axis', f'expected one of {sorted(_AXES)} or [x, y, z], got {axis_value!r}')
-                axis = np.array(_AXES[axis_value])
-            else:
-                axis = j.vector('axis', 3)
-            joints.append(_in_key(j, 'type', MechanismJoint, jname, jtype, axis,
-                                  pose(j.vector('xyz', 3, np.zeros(3)), j.vector('rpy', 3, np.zeros(3))),
-                                  j.get('pitch', float, 0.0), j.get('lower', float, -np.inf),
-                                  j.get('upper', float, np.inf)))
-            j.done()
+        joints = [_read_mechanism_joint(j) for j in s.sections('joints')]
         tip = s.section('tip', required=False)
         tip_offset = None
         if tip is not None:
-            tip_offset = pose(tip.vector('xyz', 3, np.zeros(3)), tip.vector('rpy', 3, np.zeros(3)))
+            tip_offset = _read_offset(tip)
             tip.done()
         if not joints:
             raise s.error('joints', 'the virtual mechanism needs at least one joint, got none')
         mechanism = _in_key(s, 'joints', VirtualMechanism.from_joints, joints, task, tip_offset)
-    q0_init = s.vector('q_init', mechanism.n0, np.zeros(mechanism.n0))
+    q0_init = s.vector('q_init', mechanism.n0, np.zeros(mechanism.n0), bound=_coordinate_bounds(mechanism))
     s.done()
     return mechanism, q0_init
 
 
-def _read_trajectory(s: Section) -> WoolWinding | PhasedMotion:
+def _read_mechanism_joint(j: Section) -> MechanismJoint:
+    """One entry of ``mechanism.joints``; each value checked under its own key before the joint checks itself."""
+    jname = j.get('name', str)
+    jtype = j.get('type', str)
+    if jtype not in JOINT_TYPES:
+        raise j.error('type', f'expected one of {JOINT_TYPES}, got {jtype!r}')
+    axis_value = j.get('axis', (str, list))
+    if isinstance(axis_value, str):
+        if axis_value not in _AXES:
+            raise j.error('axis', f'expected one of {sorted(_AXES)} or [x, y, z], got {axis_value!r}')
+        axis = np.array(_AXES[axis_value])
+    else:
+        axis = j.vector('axis', 3, bound=DIRECTION)
+        if not np.linalg.norm(axis) > 1e-9:
+            raise j.error('axis', f'expected a non-zero direction, got {axis.tolist()}')
+    pitch = j.number('pitch', PITCH, 0.0)
+    if jtype == 'helical' and pitch == 0.0:
+        raise j.error('pitch', f'a helical joint needs a non-zero pitch, {PITCH}')
+    travel = LENGTH if jtype == 'prismatic' else TRAVEL
+    lower, upper = j.number('lower', travel, -np.inf), j.number('upper', travel, np.inf)
+    if not lower < upper:
+        raise j.error('upper', f'expected above lower ({lower:g}), got {upper:g}')
+    joint = _built(j, MechanismJoint, jname, jtype, axis, _read_offset(j), pitch, lower, upper)
+    j.done()
+    return joint
+
+
+def _coordinate_bounds(mechanism: VirtualMechanism) -> list[Bound]:
+    """The bound of each mechanism joint coordinate: LENGTH for a prismatic joint, TRAVEL for a turning one."""
+    return [LENGTH if joint.shortname().startswith('JointModelP') else TRAVEL
+            for joint in mechanism.model.joints[1:] for _ in range(joint.nq)]
+
+
+def _task_bounds(mechanism: VirtualMechanism) -> list[Bound]:
+    """The bound of each task coordinate: the joints' own, or LENGTH for x, y, z of a position task."""
+    return _coordinate_bounds(mechanism) if mechanism.task == 'joints' else [LENGTH] * 3
+
+
+def _read_trajectory(s: Section, task_bounds: list[Bound]) -> WoolWinding | PhasedMotion:
     kind = s.get('type', str)
     if kind == 'wool_winding':
-        traj = WoolWinding(radius=s.get('radius', float, 0.05), period_s=s.get('period_s', float, 4.0),
-                           z_amplitude=s.get('z_amplitude', float, 0.05),
-                           z_period_s=s.get('z_period_s', float, 20.0), ramp_s=s.get('ramp_s', float, 1.0),
-                           clockwise=s.get('clockwise', bool, False))
+        traj = _built(s, WoolWinding, radius=s.number('radius', RADIUS, 0.05),
+                      period_s=s.number('period_s', PERIOD, 4.0), z_amplitude=s.number('z_amplitude', LENGTH, 0.05),
+                      z_period_s=s.number('z_period_s', PERIOD, 20.0), ramp_s=s.number('ramp_s', TIME, 1.0),
+                      clockwise=s.get('clockwise', bool, False))
     elif kind == 'phased':
-        phases = []
-        for ph in s.sections('phases'):
-            phases.append(Phase(name=ph.get('name', str), duration_s=ph.get('duration_s', float),
-                                delta=ph.vector('delta', None, None)))
-            ph.done()
-        dims = {len(p.delta) for p in phases if p.delta is not None}
-        dim = dims.pop() if len(dims) == 1 else None
-        if dim is None:
-            raise s.error('phases', 'give delta (the same length) in at least one phase; a phase without delta holds')
-        phases = [Phase(p.name, p.duration_s, np.zeros(dim) if p.delta is None else p.delta) for p in phases]
-        traj = PhasedMotion(tuple(phases))
+        traj = _read_phased(s, task_bounds)
     else:
         raise s.error('type', f"expected 'wool_winding' or 'phased', got {kind!r}")
     s.done()
     return traj
 
 
+def _read_phased(s: Section, task_bounds: list[Bound]) -> PhasedMotion:
+    """``phases``: each delta bounded per task coordinate when it has one value per coordinate (else the
+    dimension check of the caller refuses it)."""
+    phases = []
+    for ph in s.sections('phases'):
+        delta = ph.vector('delta', None, None)
+        if delta is not None and len(delta) == len(task_bounds):
+            ph.check_bounds('delta', delta, task_bounds)
+        phases.append(Phase(name=ph.get('name', str), duration_s=ph.number('duration_s', DURATION), delta=delta))
+        ph.done()
+    dims = {len(p.delta) for p in phases if p.delta is not None}
+    dim = dims.pop() if len(dims) == 1 else None
+    if dim is None:
+        raise s.error('phases', 'give delta (the same length) in at least one phase; a phase without delta holds')
+    phases = [Phase(p.name, p.duration_s, np.zeros(dim) if p.delta is None else p.delta) for p in phases]
+    return _built(s, PhasedMotion, tuple(phases))
+
+
 def _read_controller(s: Section, vr: VirtualRobot) -> ControllerSettings:
-    rate_hz = s.get('rate_hz', float, 500.0)
+    rate_hz = s.number('rate_hz', RATE, 500.0)
     priority = s.get('priority', str, 'extended')
     g = s.section('gains', required=False)
-    try:
-        gains = Gains() if g is None else Gains(task_kp=g.get('task_kp', float, Gains.task_kp),
-                                                closure_kp=g.get('closure_kp', float, Gains.closure_kp),
-                                                closure_ko=g.get('closure_ko', float, Gains.closure_ko))
-    except ConfigError as exc:        # 'gains.<name>: <why>' from Gains itself: name the file too
-        if g is None or not str(exc).startswith('gains.'):
-            raise
-        name, _, why = str(exc).partition(': ')
-        raise s.error(name, why) from None
-    if g is not None:
-        g.done()
+    gains = Gains() if g is None else Gains(*(g.number(k, GAIN, getattr(Gains, k))
+                                              for k in ('task_kp', 'closure_kp', 'closure_ko')))
     d = s.section('damping', required=False)
     damping = DampingSettings() if d is None else DampingSettings(
-        sigma_threshold=d.get('sigma_threshold', float, DampingSettings.sigma_threshold),
-        damping_max=d.get('damping_max', float, DampingSettings.damping_max))
-    if d is not None:
-        d.done()
+        *(d.number(k, SINGULAR, getattr(DampingSettings, k)) for k in ('sigma_threshold', 'damping_max')))
     n = s.section('nullspace', required=False)
     nullspace = NullSpaceSettings() if n is None else NullSpaceSettings(
-        rest_gain=n.get('rest_gain', float, NullSpaceSettings.rest_gain),
-        limit_gain=n.get('limit_gain', float, NullSpaceSettings.limit_gain))
-    if n is not None:
-        n.done()
-    w = s.section('weights', required=False)
-    weights = np.ones(vr.p)
-    if w is not None:
-        for key, sl, n_part in (('arm1', vr.s1, vr.n1), ('mechanism', vr.s0, vr.n0), ('arm2', vr.s2, vr.n2)):
-            if not w.has(key):
-                continue
-            value = w.get(key, (float, list))
-            part = w.vector(key, n_part) if isinstance(value, list) else np.full(n_part, float(value))
-            if not np.all(part > 0.0):
-                raise w.error(key, f'weights must be > 0, got {part.tolist()}')
-            weights[sl] = part
-        w.done()
-    margin = s.get('limit_margin', float, 0.1)
+        *(n.number(k, GAIN, getattr(NullSpaceSettings, k)) for k in ('rest_gain', 'limit_gain')))
+    for sub in (g, d, n):
+        if sub is not None:
+            sub.done()
+    weights = _read_weights(s.section('weights', required=False), vr)
+    margin = s.number('limit_margin', MARGIN, 0.1)
     s.done()
     settings = ControllerSettings(rate_hz=rate_hz, priority=priority, gains=gains, damping=damping,
                                   nullspace=nullspace, weights=weights, limit_margin=margin)
     for key, message in settings.problems(vr):
         raise s.error(key, message)
     return settings
+
+
+def _read_weights(w: Section | None, vr: VirtualRobot) -> np.ndarray:
+    """The diagonal of W: per part (arm1, mechanism, arm2) one weight or one per joint, 1 where not given."""
+    weights = np.ones(vr.p)
+    if w is None:
+        return weights
+    for key, sl, n_part in (('arm1', vr.s1, vr.n1), ('mechanism', vr.s0, vr.n0), ('arm2', vr.s2, vr.n2)):
+        if not w.has(key):
+            continue
+        if isinstance(w.get(key, (float, list)), list):
+            weights[sl] = w.vector(key, n_part, bound=WEIGHT)
+        else:
+            weights[sl] = w.number(key, WEIGHT)
+    w.done()
+    return weights

@@ -189,7 +189,7 @@ def parse_set(text: str) -> tuple[str, str, Any]:
     if not all(_NAME_TOKEN.match(t) for t in param.split('.')):
         raise LaunchError(f'--set {text!r}: {param!r} is not a parameter name')
     try:
-        value = parse_yaml(value_text, f'--set {text!r}') if value_text.strip() else ''
+        value = parse_yaml(value_text, f'--set {text!r}', ros_booleans=True) if value_text.strip() else ''
     except ConfigError as exc:
         raise LaunchError(str(exc)) from None
     return node, param, _check_value(value, f'--set {text!r}')
