@@ -33,3 +33,31 @@ def test_a_failed_thread_of_the_node_ends_the_process_with_1():
                           text=True, timeout=60)
     assert done.returncode == 1, done.stdout + done.stderr
     assert 'Traceback' not in done.stderr, done.stderr
+
+
+def test_a_misspelt_parameter_is_refused_with_the_valid_names_and_the_effective_ones_are_logged():
+    """rclpy ignores a -p or params-file value for a parameter the node does not declare: a typo
+    (gains.task_kpp for gains.task_kp) would run with the default unseen. run_node refuses it: one line,
+    exit 2, the valid names listed; a good start logs what the node runs with."""
+    code = textwrap.dedent('''
+        import sys
+        from rclpy.node import Node
+        from vm_msgs_py.node_runner import run_node
+
+        class Gains(Node):
+            def __init__(self):
+                super().__init__('gains')
+                self.declare_parameter('task_kp', 2.0)
+                self.failure = 'done'        # ends the spin at once after start-up
+
+        sys.exit(run_node(Gains, 'gains', (), sys.argv[1:]))
+    ''')
+    env = localhost_env()
+    bad = subprocess.run([sys.executable, '-c', code, '--ros-args', '-p', 'task_kpp:=7.0', '-p', 'priorty:=1'],
+                         capture_output=True, text=True, timeout=60, env=env)
+    assert bad.returncode == 2, bad.stderr
+    assert 'unknown parameters priorty, task_kpp for /gains; valid names: start_type_description_service, task_kp, use_sim_time' in bad.stderr
+    assert 'Traceback' not in bad.stderr
+    good = subprocess.run([sys.executable, '-c', code, '--ros-args', '-p', 'task_kp:=7.0'],
+                          capture_output=True, text=True, timeout=60, env=env)
+    assert 'task_kp=7.0' in good.stderr and 'parameters: ' in good.stderr, good.stderr
