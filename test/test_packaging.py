@@ -190,3 +190,20 @@ def test_the_method_imports_no_ros():
     result = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert int(result.stdout.split()[-1]) >= 10
+
+
+# what each imported distribution is called as a package.xml dependency (rosdep keys; ROS packages as named)
+DEPEND_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'scipy': 'python3-scipy',
+               'matplotlib': 'python3-matplotlib', 'mpl_toolkits': 'python3-matplotlib', 'mcap': 'python3-mcap',
+               'mcap_protobuf': 'python3-mcap-protobuf-support', 'foxglove': 'python3-foxglove-sdk',
+               'lz4': 'python3-lz4', 'zstandard': 'python3-zstandard', 'pinocchio': 'pinocchio'}
+
+
+@pytest.mark.parametrize('package', PACKAGES)
+def test_package_xml_lists_what_the_package_imports(package):
+    """colcon and rosdep read package.xml: a dependency imported but not listed is missing on a fresh install."""
+    imports = set(_imports(package)) - set(sys.stdlib_module_names) - {package}
+    root = ET.parse(REPO / 'src' / package / 'package.xml').getroot()
+    listed = {e.text for tag in ('depend', 'exec_depend') for e in root.iter(tag)}
+    missing = {name: DEPEND_KEYS.get(name, name) for name in imports if DEPEND_KEYS.get(name, name) not in listed}
+    assert not missing, missing
