@@ -7,18 +7,16 @@ setting of the scenario is a parameter with the scenario's value as default, so 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from vm_control.method.controller import Gains, NullSpaceSettings, VmController
+from vm_control.method.control_loop import ControllerSetup
+from vm_control.method.controller import Gains, NullSpaceSettings
 from vm_control.errors import ConfigError
-from vm_control.method.frames import inverse
 from vm_control.method.ik import DampingSettings
-from vm_control.method.scenario import Scenario, load_scenario
+from vm_control.method.scenario import load_scenario
 from vm_msgs_py.params import declare
 
 # [s] Fast DDS announces a participant 5 times at 0.1 s, then every 3 s, and a participant hears of the
@@ -27,62 +25,6 @@ from vm_msgs_py.params import declare
 DISCOVERY_SETTLE_S = 4.0
 # SCHED_FIFO above this would compete with the kernel's own real-time threads (watchdogs, migration: 99)
 MAX_REALTIME_PRIORITY = 80
-
-
-@dataclass
-class ControllerSetup:
-    scenario: Scenario
-    controller: VmController
-    rate_hz: float
-    priority: str
-    stale_cycles: int
-    loss_after_s: float            # [s] an arm's state gap up to this is bridged, beyond it a loss
-    resume_ramp_s: float
-    closure_ramp_s: float
-    require_command_mode: bool
-    use_odometry: bool
-    odom_timeout_s: float
-    state_divider: int
-    discovery_settle_s: float      # [s] after the node's start, no motion before every DDS match is made
-    realtime_priority: int         # SCHED_FIFO priority of the tick thread (0: normal scheduling)
-    producers: dict[str, str]      # 'arm1', 'arm2', 'base' -> the node whose states the controller takes
-    base1_frame: str
-    task_names: list[str]
-    _frames_cache: tuple | None = None
-
-    def closure_from_odometry(self, T_odom_base: np.ndarray, twist_body: np.ndarray,
-                              age_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Pose of base 2 in base 1 and its velocity from the base odometry (odom frame = world).
-
-        The pose is extrapolated over ``age_s`` with the measured twist (odometry comes at 100 Hz,
-        the controller runs at 500 Hz); the twist (body frame, nav_msgs convention) becomes the
-        linear velocity of the arm mount and the angular velocity, both in base 1. Runs every tick:
-        the constant frames are computed once (``_frames``).
-        """
-        T_b1_w, R_b1_w, T_base_mount = self._frames()
-        R = T_odom_base[:3, :3]
-        v_w, w_w = R @ twist_body[:3], R @ twist_body[3:]
-        T = T_odom_base.copy()
-        if age_s > 0.0:
-            T[:3, 3] += v_w * age_s
-            angle = w_w[2] * age_s
-            if angle:
-                c, s = np.cos(angle), np.sin(angle)
-                T[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
-        T_w_mount = T @ T_base_mount
-        (rx, ry, rz), (wx, wy, wz) = (T_w_mount[:3, 3] - T[:3, 3]).tolist(), w_w.tolist()
-        v_mount = v_w + np.array([wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx])   # w x r (np.cross: 10x)
-        V = np.empty(6)
-        V[:3], V[3:] = R_b1_w @ v_mount, R_b1_w @ w_w
-        return T_b1_w @ T_w_mount, V
-
-    def _frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(T_base1_world, R_base1_world, T_base_mount): constant for the run."""
-        if self._frames_cache is None:
-            sc = self.scenario
-            T_w_b1 = sc.arm1.T_world_base
-            self._frames_cache = (inverse(T_w_b1), T_w_b1[:3, :3].T.copy(), sc.mobile_base.model.T_base_mount)
-        return self._frames_cache
 
 
 def declare_and_build(node: Node) -> ControllerSetup:
