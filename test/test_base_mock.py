@@ -523,7 +523,7 @@ def test_node_refuses_a_heartbeat_timeout_out_of_bounds(ros):
     for value in (0.01, 2.0):
         with pytest.raises(InvalidParameterValueException) as info:
             BaseMockNode(context=ros[0], parameter_overrides=_params(**{'heartbeat.timeout_s': value}))
-        for part in ('heartbeat.timeout_s', f'({value})', '0.04 <= timeout <= 1 [s]'):
+        for part in ('heartbeat.timeout_s', f'({value})', 'expected 0.04 to 1 [s]'):
             assert part in str(info.value)
 
 

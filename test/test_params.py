@@ -50,3 +50,29 @@ def test_an_integer_parameter_still_refuses_a_float(make_node):
     node = make_node(port=1.5)
     with pytest.raises(Exception, match='port'):
         declare(node, 'port', 49938)
+
+
+def test_a_table_declares_described_parameters_and_refuses_values_beyond_their_bounds(make_node):
+    from vm_msgs_py.params import Param, declare_table
+
+    table = (Param('timeout_s', 0.1, 'the watchdog', 0.0, 0.2, 's'),
+             Param('mode', 'circle', 'what drives it', choices=('still', 'circle')),
+             Param('gains', [1.0, 2.0], 'per joint', 0.0, 10.0))
+    node = make_node(timeout_s=0.2, gains=[3, 4])
+    assert declare_table(node, table) == {'timeout_s': 0.2, 'mode': 'circle', 'gains': [3.0, 4.0]}
+    assert node.describe_parameter('timeout_s').description == 'the watchdog'
+    for name, value, expected in (('timeout_s', 1e9, 'timeout_s: expected 0 to 0.2 [s]'),
+                                  ('timeout_s', float('nan'), 'timeout_s: expected 0 to 0.2 [s]'),
+                                  ('mode', 'spin', 'mode: expected one of still, circle'),
+                                  ('gains', [1.0, 11.0], 'gains: expected 0 to 10')):
+        with pytest.raises(InvalidParameterValueException, match=expected.replace('[', r'\[').replace(']', r'\]')):
+            declare_table(make_node(**{name: value}), table)
+
+
+def test_the_markdown_table_says_name_default_bounds_and_description():
+    from vm_msgs_py.params import Param, markdown_table
+
+    text = markdown_table((Param('rate_hz', 100.0, 'odometry rate', 1.0, 1000.0, 'Hz'),
+                           Param('producer', '', 'who may publish')))
+    assert text.splitlines()[2] == '| `rate_hz` | 100.0 | 1 to 1000 [Hz] | odometry rate |'
+    assert text.splitlines()[3] == "| `producer` | '' |  | who may publish |"

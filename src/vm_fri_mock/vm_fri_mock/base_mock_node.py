@@ -44,7 +44,7 @@ from vm_description.base_motion import BaseCircle
 from vm_description.errors import ConfigError
 from vm_msgs_py.conversions import se3_twist_to_odometry
 from vm_msgs_py.node_runner import run_node
-from vm_msgs_py.params import declare
+from vm_msgs_py.params import Param, declare_table
 from vm_msgs_py.producers import ProducerCheck
 from vm_msgs_py.serialized import SerializedTemplate
 from vm_msgs_py.topics import msg_class, publisher_qos_profile, qos_profile, topic_spec
@@ -60,35 +60,62 @@ def _planar(x: float, y: float, theta: float) -> np.ndarray:
     T[0, 3], T[1, 3] = x, y
     return T
 
+# The node's parameters (config/params/base_mock.yaml says the same with comments).
+PARAMETERS = (
+    Param('mode', 'circle', 'still | circle | cmd_vel (cmd_vel: nothing but /base/cmd_vel moves it)',
+          choices=('still', 'circle', 'cmd_vel')),
+    Param('rate_hz', 100.0, 'odometry rate', 1.0, 1000.0, 'Hz'),
+    Param('frame_id', 'odom', 'Odometry header.frame_id'),
+    Param('child_frame_id', 'base_link', 'Odometry child_frame_id (the twist is expressed in it)'),
+    Param('start.x', 0.0, 'start pose in odom', -100.0, 100.0, 'm'),
+    Param('start.y', 0.0, 'start pose in odom', -100.0, 100.0, 'm'),
+    Param('start.theta', 0.0, 'start heading in odom', -2.0 * math.pi, 2.0 * math.pi, 'rad'),
+    Param('circle.radius', 0.1, 'radius of the circle', 0.0, 10.0, 'm'),
+    Param('circle.period_s', 30.0, 'one lap', 0.1, 3600.0, 's'),
+    Param('circle.center_direction', math.pi / 2.0, 'direction from the start point to the centre, in odom',
+          -2.0 * math.pi, 2.0 * math.pi, 'rad'),
+    Param('circle.heading', 'fixed', 'keep theta, or turn with the path', choices=('fixed', 'tangent')),
+    Param('circle.ramp_s', 2.0, 'quintic speed ramp from rest (at the start and on resuming)', 0.0, 60.0, 's'),
+    Param('heartbeat.required', True, 'false: move without a controller (the mock alone)'),
+    Param('heartbeat.timeout_s', 0.1, 'a true /base/motion_enable older than this holds the base', 0.04, 1.0, 's'),
+    Param('cmd_vel.timeout_s', 0.5, 'no /base/cmd_vel this long: decelerate to a stop (circle, still: then resume)',
+          0.01, 10.0, 's'),
+    Param('limits.linear_velocity', 1.0, 'norm of (vx, vy) of commands and stops', 0.01, 5.0, 'm/s'),
+    Param('limits.angular_velocity', 1.0, 'of commands and stops', 0.01, 10.0, 'rad/s'),
+    Param('limits.linear_acceleration', 1.0, 'norm, of commands and stops', 0.01, 20.0, 'm/s^2'),
+    Param('limits.angular_acceleration', 2.0, 'of commands and stops', 0.01, 40.0, 'rad/s^2'),
+    Param('noise.position', 0.0, 'std of the reported x and y', 0.0, 1.0, 'm'),
+    Param('noise.heading', 0.0, 'std of the reported theta', 0.0, 1.0, 'rad'),
+    Param('noise.linear_velocity', 0.0, 'std of the reported vx and vy', 0.0, 1.0, 'm/s'),
+    Param('noise.angular_velocity', 0.0, 'std of the reported wz', 0.0, 1.0, 'rad/s'),
+    Param('noise.seed', 0, 'seed of the noise', 0, 2**31 - 1),
+    Param('producers.motion_enable', '/vm_controller', 'the one node whose /base/motion_enable is taken'),
+    Param('producers.cmd_vel', '', "the one node whose /base/cmd_vel is taken ('': the first that alone publishes it)"),
+)
+
 
 class BaseMockNode(Node):
     """Raises rclpy ParameterException subclasses naming a bad parameter."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('base_mock', **kwargs)
-        p = lambda name, default: declare(self, name, default)  # noqa: E731
-        rate_hz = p('rate_hz', 100.0)
-        self.frame_id, self.child_frame_id = p('frame_id', 'odom'), p('child_frame_id', 'base_link')
-        circle_args = dict(radius=p('circle.radius', 0.1), period_s=p('circle.period_s', 30.0),
-                           center_direction=p('circle.center_direction', math.pi / 2.0),
-                           heading=p('circle.heading', 'fixed'), ramp_s=p('circle.ramp_s', 2.0))
+        v = declare_table(self, PARAMETERS)
+        self.frame_id, self.child_frame_id = v['frame_id'], v['child_frame_id']
+        circle_args = {key: v[f'circle.{key}'] for key in ('radius', 'period_s', 'center_direction', 'heading', 'ramp_s')}
         try:
             circle = BaseCircle(**circle_args)
         except ConfigError as err:
             raise InvalidParameterValueException('circle.*', circle_args, str(err)) from None
         try:
-            self.noise = OdomNoise(p('noise.position', 0.0), p('noise.heading', 0.0),
-                                   p('noise.linear_velocity', 0.0), p('noise.angular_velocity', 0.0),
-                                   p('noise.seed', 0))
-            limits = BaseLimits(p('limits.linear_velocity', 1.0), p('limits.angular_velocity', 1.0),
-                                p('limits.linear_acceleration', 1.0), p('limits.angular_acceleration', 2.0))
-            self.base = BaseMock(p('mode', 'circle'), (p('start.x', 0.0), p('start.y', 0.0), p('start.theta', 0.0)),
-                                 circle, limits, p('cmd_vel.timeout_s', 0.5), self.noise,
-                                 p('heartbeat.timeout_s', 0.1), p('heartbeat.required', True))
+            self.noise = OdomNoise(*(v[f'noise.{key}'] for key in ('position', 'heading', 'linear_velocity',
+                                                                  'angular_velocity', 'seed')))
+            limits = BaseLimits(*(v[f'limits.{key}'] for key in ('linear_velocity', 'angular_velocity',
+                                                                 'linear_acceleration', 'angular_acceleration')))
+            self.base = BaseMock(v['mode'], (v['start.x'], v['start.y'], v['start.theta']), circle, limits,
+                                 v['cmd_vel.timeout_s'], self.noise, v['heartbeat.timeout_s'], v['heartbeat.required'])
         except BaseConfigError as err:
             raise InvalidParameterValueException(err.name, err.value, err.reason) from None
-        if not 0.0 < rate_hz <= 1000.0:
-            raise InvalidParameterValueException('rate_hz', rate_hz, 'expected 0 < rate <= 1000 [Hz]')
+        rate_hz = v['rate_hz']
         if self.base.mode == 'circle' and self.base.circle_peak[0] > limits.linear_velocity:
             self.get_logger().warning(f'the circle needs {self.base.circle_peak[0]:.3f} m/s, more than '
                                       f'limits.linear_velocity {limits.linear_velocity} (not applied to circles)')
@@ -98,11 +125,11 @@ class BaseMockNode(Node):
         spec = topic_spec('base_cmd_vel')
         sub = self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_cmd_vel,
                                        qos_profile(spec.qos_kind))
-        self.cmd_vel_check = ProducerCheck(self, sub, p('producers.cmd_vel', ''))
+        self.cmd_vel_check = ProducerCheck(self, sub, v['producers.cmd_vel'])
         spec = topic_spec('base_motion_enable')
         sub = self.create_subscription(msg_class(spec.msg_type), spec.pattern, self._on_enable,
                                        qos_profile(spec.qos_kind))
-        self.enable_check = ProducerCheck(self, sub, p('producers.motion_enable', '/vm_controller'))
+        self.enable_check = ProducerCheck(self, sub, v['producers.motion_enable'])
         self._producer_problems = {self.cmd_vel_check.topic: '', self.enable_check.topic: ''}
         self.t0_ns = None
         self._moving = False              # the newest odometry had a nonzero twist

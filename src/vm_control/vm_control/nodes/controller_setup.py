@@ -15,9 +15,9 @@ from rclpy.parameter import Parameter
 from vm_control.method.control_loop import ControllerSetup
 from vm_control.method.controller import Gains, NullSpaceSettings
 from vm_control.errors import ConfigError
-from vm_control.method.ik import DampingSettings
-from vm_control.method.scenario import load_scenario
-from vm_msgs_py.params import declare
+from vm_control.method.ik import PRIORITIES, DampingSettings
+from vm_control.method.scenario import GAIN, MARGIN, RATE, SINGULAR, WEIGHT, Scenario, load_scenario
+from vm_msgs_py.params import Param, declare_table
 
 # [s] Fast DDS announces a participant 5 times at 0.1 s, then every 3 s, and a participant hears of the
 # ones created before it only at their next announcement: a launch's endpoints have all matched about
@@ -25,6 +25,51 @@ from vm_msgs_py.params import declare
 DISCOVERY_SETTLE_S = 4.0
 # SCHED_FIFO above this would compete with the kernel's own real-time threads (watchdogs, migration: 99)
 MAX_REALTIME_PRIORITY = 80
+
+
+def parameters(sc: Scenario) -> tuple[Param, ...]:
+    """The controller's parameters for scenario ``sc``: the scenario's controller settings (the scenario's
+    values as defaults, the scenario file's bounds) and the node's own."""
+    c = sc.controller
+    def bounded(name: str, default, description: str, bound) -> Param:
+        unit = '' if bound.unit == '-' else bound.unit
+        return Param(name, default, description, bound.lower, bound.upper, unit)
+
+    scenario = (
+        bounded('rate_hz', c.rate_hz, 'control rate', RATE),
+        Param('priority', c.priority, 'extended: task and closure together; strict: closure first',
+              choices=PRIORITIES),
+        bounded('gains.task_kp', c.gains.task_kp, 'P gain of the virtual-mechanism task', GAIN),
+        bounded('gains.closure_kp', c.gains.closure_kp, 'P gain of the closure position', GAIN),
+        bounded('gains.closure_ko', c.gains.closure_ko, 'P gain of the closure orientation', GAIN),
+        bounded('damping.sigma_threshold', c.damping.sigma_threshold, 'damping starts below this singular value',
+                SINGULAR),
+        bounded('damping.damping_max', c.damping.damping_max, 'damping at a singular value of 0', SINGULAR),
+        bounded('nullspace.rest_gain', c.nullspace.rest_gain, 'pull towards the rest posture', GAIN),
+        bounded('nullspace.limit_gain', c.nullspace.limit_gain, 'push away from the joint limits', GAIN),
+        bounded('weights', c.weights.tolist(), 'diagonal of W, one per joint of the virtual robot', WEIGHT),
+        bounded('limit_margin', c.limit_margin, 'joint limits are approached no closer than this', MARGIN),
+    )
+    node = (
+        Param('stale_cycles', 3, 'a state this many cycles late is predicted from the commands', 1, 1000, 'cycles'),
+        Param('loss_after_s', 0.05, 'a state later than this is a loss: both arms and the base stop', 0.001, 1.0, 's'),
+        Param('resume_ramp_s', 0.5, "the task's fade-in after a stop", 0.0, 10.0, 's'),
+        Param('closure_ramp_s', 0.05, "the closure's fade-in (a moving base does not wait)", 0.0, 10.0, 's'),
+        Param('odom_timeout_s', 0.1, 'odometry later than this is a loss', 0.001, 5.0, 's'),
+        Param('state_divider', 10, "the controller's state (and the base's heartbeat) every this many ticks",
+              1, 1000, 'ticks'),
+        Param('discovery_settle_s', DISCOVERY_SETTLE_S, 'no motion before this long after the start '
+              '(DDS discovery settling)', 0.0, 60.0, 's'),
+        Param('realtime_priority', 0, 'SCHED_FIFO priority of the ticks (0: normal scheduling)',
+              0, MAX_REALTIME_PRIORITY),
+        Param('require_command_mode', True, 'move only while both bridges report command mode'),
+        Param('use_odometry', sc.mobile_base is not None, 'close on /base/odom (arm 2 on a mobile base)'),
+        Param('base1_frame', f'{sc.arm1.namespace}_base', 'frame_id of the closure poses'),
+        Param('producers.arm1', f'/{sc.arm1.namespace}/fri_bridge', "the one node whose arm-1 states are taken"),
+        Param('producers.arm2', f'/{sc.arm2.namespace}/fri_bridge', "the one node whose arm-2 states are taken"),
+        Param('producers.base', '/base_mock', 'the one node whose odometry is taken'),
+    )
+    return scenario + node
 
 
 def declare_and_build(node: Node) -> ControllerSetup:
@@ -37,63 +82,32 @@ def declare_and_build(node: Node) -> ControllerSetup:
     if not path:
         raise ConfigError('parameter scenario_file: required (path of a config/scenarios/*.yaml file)')
     sc = load_scenario(path)
-    c = sc.controller
-
-    def param(name: str, default):
-        try:
-            return declare(node, name, default)
-        except InvalidParameterValueException as exc:
-            raise ConfigError(f'parameter {exc.args[-1] if exc.args else exc}') from exc
-
-    weights = np.asarray(param('weights', c.weights.tolist()), dtype=float)
+    try:
+        v = declare_table(node, parameters(sc))
+    except InvalidParameterValueException as exc:
+        raise ConfigError(f'parameter {exc.args[-1] if exc.args else exc}') from exc
     try:
         sc.override_controller(
-            rate_hz=param('rate_hz', c.rate_hz),
-            priority=param('priority', c.priority),
-            gains=Gains(task_kp=param('gains.task_kp', c.gains.task_kp),
-                        closure_kp=param('gains.closure_kp', c.gains.closure_kp),
-                        closure_ko=param('gains.closure_ko', c.gains.closure_ko)),
-            damping=DampingSettings(sigma_threshold=param('damping.sigma_threshold', c.damping.sigma_threshold),
-                                    damping_max=param('damping.damping_max', c.damping.damping_max)),
-            nullspace=NullSpaceSettings(rest_gain=param('nullspace.rest_gain', c.nullspace.rest_gain),
-                                        limit_gain=param('nullspace.limit_gain', c.nullspace.limit_gain)),
-            weights=weights,
-            limit_margin=param('limit_margin', c.limit_margin))
+            rate_hz=v['rate_hz'], priority=v['priority'],
+            gains=Gains(v['gains.task_kp'], v['gains.closure_kp'], v['gains.closure_ko']),
+            damping=DampingSettings(v['damping.sigma_threshold'], v['damping.damping_max']),
+            nullspace=NullSpaceSettings(v['nullspace.rest_gain'], v['nullspace.limit_gain']),
+            weights=np.asarray(v['weights'], dtype=float), limit_margin=v['limit_margin'])
     except ConfigError as exc:
         raise ConfigError(f'parameter {exc}') from exc
-    checks = {
-        'stale_cycles': (param('stale_cycles', 3), lambda v: v >= 1, 'an integer >= 1 [controller cycles]'),
-        'loss_after_s': (param('loss_after_s', 0.05), lambda v: 0.0 < v <= 1.0, '> 0 and <= 1 [s]'),
-        'resume_ramp_s': (param('resume_ramp_s', 0.5), lambda v: 0.0 <= v <= 10.0, '0 to 10 [s]'),
-        'closure_ramp_s': (param('closure_ramp_s', 0.05), lambda v: 0.0 <= v <= 10.0, '0 to 10 [s]'),
-        'odom_timeout_s': (param('odom_timeout_s', 0.1), lambda v: 0.0 < v <= 5.0, '> 0 and <= 5 [s]'),
-        'state_divider': (param('state_divider', 10), lambda v: v >= 1, 'an integer >= 1 [ticks]'),
-        'discovery_settle_s': (param('discovery_settle_s', DISCOVERY_SETTLE_S), lambda v: 0.0 <= v <= 60.0,
-                               '0 to 60 [s]'),
-        'realtime_priority': (param('realtime_priority', 0), lambda v: 0 <= v <= MAX_REALTIME_PRIORITY,
-                              f'an integer 0..{MAX_REALTIME_PRIORITY} (SCHED_FIFO priority; 0: normal scheduling)'),
-    }
-    for name, (value, ok, expected) in checks.items():
-        if not ok(value):
-            raise ConfigError(f'parameter {name}: expected {expected}, got {value}')
-    producers = {key: param(f'producers.{key}', f'/{arm.namespace}/fri_bridge')
-                 for key, arm in (('arm1', sc.arm1), ('arm2', sc.arm2))}
-    producers['base'] = param('producers.base', '/base_mock')
-    for key, name in producers.items():
+    for key in ('arm1', 'arm2', 'base'):
+        name = v[f'producers.{key}']
         if not name.startswith('/') or name.endswith('/') or ' ' in name:
             raise ConfigError(f'parameter producers.{key}: expected a fully qualified node name '
                               f'(/arm1/fri_bridge), got {name!r}')
-    use_odometry = param('use_odometry', sc.mobile_base is not None)
-    if use_odometry and sc.mobile_base is None:
+    if v['use_odometry'] and sc.mobile_base is None:
         raise ConfigError(f'parameter use_odometry: true, but scenario {sc.name} puts arm 2 on no mobile base')
     return ControllerSetup(
         scenario=sc, controller=sc.make_controller(), rate_hz=sc.controller.rate_hz,
-        priority=sc.controller.priority, stale_cycles=checks['stale_cycles'][0],
-        loss_after_s=checks['loss_after_s'][0],
-        resume_ramp_s=checks['resume_ramp_s'][0], closure_ramp_s=checks['closure_ramp_s'][0],
-        require_command_mode=param('require_command_mode', True),
-        use_odometry=use_odometry, odom_timeout_s=checks['odom_timeout_s'][0],
-        state_divider=checks['state_divider'][0], discovery_settle_s=checks['discovery_settle_s'][0],
-        realtime_priority=checks['realtime_priority'][0], producers=producers,
-        base1_frame=param('base1_frame', f'{sc.arm1.namespace}_base'),
-        task_names=sc.task_names)
+        priority=sc.controller.priority, stale_cycles=v['stale_cycles'], loss_after_s=v['loss_after_s'],
+        resume_ramp_s=v['resume_ramp_s'], closure_ramp_s=v['closure_ramp_s'],
+        require_command_mode=v['require_command_mode'], use_odometry=v['use_odometry'],
+        odom_timeout_s=v['odom_timeout_s'], state_divider=v['state_divider'],
+        discovery_settle_s=v['discovery_settle_s'], realtime_priority=v['realtime_priority'],
+        producers={key: v[f'producers.{key}'] for key in ('arm1', 'arm2', 'base')},
+        base1_frame=v['base1_frame'], task_names=sc.task_names)
