@@ -13,7 +13,7 @@ cell moves the cell"), each against live nodes (real processes, real UDP, real r
 * ``vm-play`` of a bag recorded a moment before (vm-launch --record) into the live cell: both bridges,
   the controller and the base mock name /player as a second producer; nothing moves;
 * the controller killed (SIGKILL) while the base drives its circle: the base's odometry travels at most
-  5 mm after the kill (heartbeat.timeout_s 0.1 s, then its deceleration), the bridges' watchdog holds
+  5 mm after the kill (heartbeat.timeout_s 0.05 s, then its deceleration), the bridges' watchdog holds
   the arms.
 
 Each case states what moved while the fault lasted -- by the stamps of the mock's ground truth
@@ -23,8 +23,11 @@ STOP_RAD) to the fault's end: every joint < HELD_RAD, the base's odometry travel
 in flange 1 (T1(q1)^-1 T_b1_b2(odometry) T2(q2)) moves < GRASP_TORN_M --; what was counted (fri_status,
 the controller's errors row) and the log line that named the cause. Figures are printed (-s).
 
-Found, and kept as strict xfails: the two bridges of the stray case print as the same endpoint; the
-bridges log nothing when the controller dies; the grasp tears more than 2 mm after that death.
+Found by these cases and fixed: the two bridges of the stray case printed as the same endpoint (the log
+now gives the whole GID); the bridges logged nothing when the controller died (now a WARNING at the
+watchdog's trip); the base drove on 2.8-3.0 mm after that death through a 0.1 s heartbeat timeout (now
+0.05 s, the bridges' watchdog, at a 100 Hz heartbeat: 1.7-1.9 mm). Still a strict xfail: the grasp tears
+~4.6 mm after the controller's death, more than the base's travel explains.
 
 One cell is shared by the cases (its start is the launch case); the controller's kill comes last. About
 a minute here (the recording 10 s, the cell's start 10 s, the replay 13 s).
@@ -69,7 +72,7 @@ SUITE = ('arm1/fri_bridge', 'arm2/fri_bridge', 'base_mock', 'vm_controller', 'fr
 HELD_RAD = 1e-3            # [rad] a held arm: each joint of the mock's truth moves less than this while the fault lasts
 GRASP_TORN_M = 2e-3        # [m] what a fault may tear the grasp (flange 2 in flange 1) at most
 BASE_AFTER_KILL_M = 5e-3   # [m] the base's odometry travel after the controller died, at most
-HEARTBEAT_TIMEOUT_S = 0.1  # [s] the base mock's heartbeat.timeout_s
+HEARTBEAT_TIMEOUT_S = 0.05  # [s] the base mock's heartbeat.timeout_s
 DISCOVERY_SETTLE_S = 4.0   # [s] the controller's discovery_settle_s: no motion enable before
 WATCHDOG_S = 0.05          # [s] the bridges' command_timeout_s
 # [s] from the hold on, the arm comes to rest on its held command (the KRC's joint impedance: ~20 ms of its
@@ -648,12 +651,8 @@ def test_a_stray_second_bridge_in_arm1_holds_the_cell_while_it_is_there(stray):
     assert o.named['vm_controller'].count('/arm1/fri_bridge (endpoint') >= 2, o.named   # both producers, by name
 
 
-@pytest.mark.xfail(strict=True, reason='the log names each producer by the last 8 hex digits of its endpoint gid: '
-                                       'the entity id, the same in two processes of one program (the participant '
-                                       'prefix that tells them apart is cut off): "/arm1/fri_bridge (endpoint '
-                                       '00001303), /arm1/fri_bridge (endpoint 00001303)"')
 def test_a_stray_second_bridge_the_log_tells_the_two_producers_apart(stray):
-    endpoints = re.findall(r'/arm1/fri_bridge \(endpoint (\w+)\)', o_line := stray.named['vm_controller'])
+    endpoints = re.findall(r'/arm1/fri_bridge \(endpoint ([\w.]+)\)', o_line := stray.named['vm_controller'])
     assert len(set(endpoints)) == 2, o_line
 
 
@@ -698,16 +697,15 @@ def test_the_controller_killed_stops_the_base_within_5_mm_and_the_bridges_hold_t
     assert all(cell.procs.running(label) for label in ('arm1/fri_bridge', 'arm2/fri_bridge', 'base_mock'))
 
 
-@pytest.mark.xfail(strict=True, reason='the bridges log nothing when the controller dies: the watchdog hold '
-                                       'shows only in fri_status (watchdog_holding true, watchdog_trips +1)')
 def test_the_controller_killed_the_bridges_log_why_their_arms_hold(killed):
     for arm in ARMS:
         line = killed.named[f'{arm}/fri_bridge']
         assert 'watchdog' in line or 'commands' in line, f'{arm}/fri_bridge logged {line!r} after the kill'
 
 
-@pytest.mark.xfail(strict=True, reason='the grasp tears 4.7-5.8 mm from the kill on (5 runs): the arms stop '
-                                       'after their 50 ms watchdog (1.1-4.6 mrad of motion), the base drives on '
-                                       'for its 0.1 s heartbeat timeout and its deceleration (2.6-3.0 mm)')
+@pytest.mark.xfail(strict=True, reason='the grasp tears ~4.6 mm from the kill on although the base now stops '
+                                       'with the bridges (0.05 s heartbeat timeout: 1.7-1.9 mm of base travel, '
+                                       'moving 0.076 s after the kill): the rest is not explained yet (the arms\' '
+                                       'own stop? the alignment of odometry and ground truth in the metric?)')
 def test_the_controller_killed_the_grasp_tears_no_more_than_2_mm(killed):
     assert killed.extra['_stop_grasp_m'] <= GRASP_TORN_M, killed.line()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from node_fixtures import wait_for
+from vm_msgs_py.producers import format_endpoint
 
 
 @pytest.fixture
@@ -61,7 +62,9 @@ def test_a_second_producer_is_named_beside_the_first_and_refused_until_it_is_gon
     second, _ = _publisher(ros_context, topic, 'vm_controller')         # a second launch: the same name
     said = check.check()                                           # the count says so at once, graph or not
     assert said.startswith(f'2 producers on {topic}: /vm_controller (endpoint') and said.count('(endpoint') == 3
-    assert said.endswith(f'only /vm_controller (endpoint {check.latched[1][-8:]}) may publish')
+    first_gid, second_gid = (part.split(')')[0] for part in said.split('(endpoint ')[1:3])
+    assert first_gid != second_gid and len(first_gid) == 47     # the whole GID (16 bytes), dotted
+    assert said.endswith(f'only /vm_controller (endpoint {format_endpoint(check.latched[1])}) may publish')
     check.refuse(3)
     assert check.refused == 3
     second.destroy_node()
@@ -94,7 +97,7 @@ def test_a_restarted_producer_is_a_new_endpoint_not_the_one_served(ros_context, 
     wait_for(lambda: said.append(check.check()) or 'in place of the producer it served' in said[-1],
              description='the new endpoint refused')
     assert said[-1].endswith(f'publishes {topic} in place of the producer it served, /vm_controller '
-                             f'(endpoint {check.latched[1][-8:]})')   # (the graph may not name the new one yet)
+                             f'(endpoint {format_endpoint(check.latched[1])})')   # (the graph may not name the new one yet)
     again.destroy_node()
 
 
@@ -107,6 +110,6 @@ def test_without_a_name_the_first_lone_producer_is_latched(ros_context, consumer
     _settled(check)
     assert check.latched[0] == '/planner'
     other, _ = _publisher(ros_context, topic, 'joystick')
-    assert _settled(check, '2 producers').endswith('only /planner (endpoint ' + check.latched[1][-8:] + ') may publish')
+    assert _settled(check, '2 producers').endswith('only /planner (endpoint ' + format_endpoint(check.latched[1]) + ') may publish')
     other.destroy_node()
     anyone.destroy_node()

@@ -1,7 +1,7 @@
 # Mobile-base mock (vm_fri_mock.base_mock_node, node `base_mock`): the Nomad XR4000 as a holonomic
 # planar base. Publishes /base/odom (nav_msgs/Odometry, frame odom -> base_link). It moves only while
 # the cell's controller runs the task: while the newest /base/motion_enable (std_msgs/Bool, the
-# controller's 50 Hz heartbeat) is true and younger than heartbeat.timeout_s; false or stale, it
+# controller's 100 Hz heartbeat) is true and younger than heartbeat.timeout_s; false or stale, it
 # decelerates to rest within limits.* and holds, the circle's clock paused (before the first true it
 # stays at start, the circle not started); true again, the circle resumes at its paused phase,
 # re-anchored at the rest pose, ramped. While enabled it follows /base/cmd_vel (geometry_msgs/Twist,
@@ -30,7 +30,7 @@
     # /base/motion_enable, the cell's heartbeat: after the last true the base travels at most
     # v (timeout + 1/rate_hz) + v^2 / (2 limits.linear_acceleration) (3.9 mm at the scenario's circle)
     heartbeat.required: true        # true | false: false = move without a controller (the mock alone)
-    heartbeat.timeout_s: 0.1        # [s] 0.04 .. 1.0; a true enable older than this holds the base
+    heartbeat.timeout_s: 0.05       # [s] 0.04 .. 1.0; a true enable older than this holds the base (the bridges' watchdog)
     # /base/cmd_vel, in every mode while enabled (limits apply to commands and stops, not to the circle itself)
     cmd_vel.timeout_s: 0.5          # [s] no command this long -> decelerate to a stop; circle/still: then resume
     limits.linear_velocity: 1.0     # [m/s] norm of (vx, vy) (assumption: the URDF's planar velocity limit)

@@ -163,7 +163,7 @@ class BaseMock:
     def __init__(self, mode: str = 'still', start: Sequence[float] = (0.0, 0.0, 0.0),
                  circle: Optional[BaseCircle] = None, limits: BaseLimits = BaseLimits(),
                  cmd_timeout_s: float = 0.5, noise: Optional[OdomNoise] = None,
-                 heartbeat_timeout_s: float = 0.1, heartbeat_required: bool = True) -> None:
+                 heartbeat_timeout_s: float = 0.05, heartbeat_required: bool = True) -> None:
         if mode not in MODES:
             raise BaseConfigError('mode', mode, f'expected one of {MODES}')
         start_a = np.array(start, dtype=float)

@@ -8,8 +8,8 @@ child_frame_id ``base_link``, pose in odom, twist in base_link (as nav_msgs requ
 diagonals from the noise settings.
 
 It moves only while the cell's controller runs the task: the controller publishes std_msgs/Bool on
-``/base/motion_enable`` at its state rate (50 Hz), true while it commands the arms, false while it holds
-them. While the newest enable is true and no older than ``heartbeat.timeout_s`` (0.1 s) the base is
+``/base/motion_enable`` at 100 Hz, true while it commands the arms, false while it holds
+them. While the newest enable is true and no older than ``heartbeat.timeout_s`` (0.05 s, the bridges' command watchdog: arms and base stop together) the base is
 enabled; otherwise it decelerates to rest within the acceleration limits and holds there, the circle's
 clock paused (before the first true enable it stays at its start pose, the circle not started). A true
 enable again resumes the circle as after an override (below). ``heartbeat.required: false`` enables the
@@ -77,7 +77,8 @@ PARAMETERS = (
     Param('circle.heading', 'fixed', 'keep theta, or turn with the path', choices=('fixed', 'tangent')),
     Param('circle.ramp_s', 2.0, 'quintic speed ramp from rest (at the start and on resuming)', 0.0, 60.0, 's'),
     Param('heartbeat.required', True, 'false: move without a controller (the mock alone)'),
-    Param('heartbeat.timeout_s', 0.1, 'a true /base/motion_enable older than this holds the base', 0.04, 1.0, 's'),
+    Param('heartbeat.timeout_s', 0.05, 'a true /base/motion_enable older than this holds the base (as the bridges '
+          'hold their arms after command_timeout_s)', 0.04, 1.0, 's'),
     Param('cmd_vel.timeout_s', 0.5, 'no /base/cmd_vel this long: decelerate to a stop (circle, still: then resume)',
           0.01, 10.0, 's'),
     Param('limits.linear_velocity', 1.0, 'norm of (vx, vy) of commands and stops', 0.01, 5.0, 'm/s'),

@@ -94,6 +94,7 @@ class FriBridgeNode(Node):
         q_min, q_max, dq_max = (a.tolist() for a in self._checked(robot_limits, robot, margin, scale))
         limits = (p('limits.q_min', q_min, _NUMBERS), p('limits.q_max', q_max, _NUMBERS),
                   p('limits.dq_max', dq_max, _NUMBERS), p('command_timeout_s', 0.05))
+        self.command_timeout_s = limits[3]
         stiffness = p('jnt_stiffness', [1000.0] * LBR_MNJ, _NUMBERS)
         config = dict(
             bind_host=p('bind_host', '127.0.0.1'), port=p('port', DEFAULT_PORT, _PORT),
@@ -144,6 +145,8 @@ class FriBridgeNode(Node):
         self.commands = PolledSubscription(self, cls, name, qos)
         self.command_check = ProducerCheck(self, self.commands.subscription, p('producers.commands', '/vm_controller'))
         self._producer_problem = ''          # why the commands' producer is not the only one ('' while it is)
+        self._trips_said = 0                 # watchdog trips logged
+        self._last_command_moving = False    # the newest command taken asked for motion
         self._last_status: RemoteStatus | None = None
         try:
             self.remote = self._checked(RemoteProcess, self._checked(RemoteConfig, **config), guard, policy,
@@ -204,6 +207,7 @@ class FriBridgeNode(Node):
             newest = dq, got.received_ns
         if newest is not None:
             dq, received_ns = newest
+            self._last_command_moving = bool(dq.any())
             self.remote.submit_velocity(dq, time.monotonic_ns() - (time.time_ns() - received_ns))
 
     def _producer_changed(self, problem: str) -> None:
@@ -243,6 +247,22 @@ class FriBridgeNode(Node):
                                    'source are dropped and counted as foreign')
         self._say_source_fault(status)
         self._say_silence(status)
+        self._say_watchdog(status)
+
+    def _say_watchdog(self, status: RemoteStatus) -> None:
+        """Once per trip of the command watchdog: WARNING if the arm was commanded to move (the controller
+        died or stalls), INFO if its last command was a stop (a controller that ended and held first)."""
+        if status.watchdog_trips <= self._trips_said:
+            return
+        self._trips_said = status.watchdog_trips
+        timeout = self.command_timeout_s
+        if self._last_command_moving:
+            self.get_logger().warning(f'command watchdog: no velocity command for {timeout:g} s while the arm was '
+                                      f'commanded to move: '
+                                      f'it holds position (is the controller alive?) (trip {status.watchdog_trips})')
+        else:
+            self.get_logger().info(f'command watchdog: no velocity command for {timeout:g} s after a stop: the arm '
+                                   'holds position')
 
     def _say_source_fault(self, status: RemoteStatus) -> None:
         """One ERROR per episode of a second source (the remote holds the arm), one INFO at its end."""

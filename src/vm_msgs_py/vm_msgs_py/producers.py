@@ -25,13 +25,19 @@ from typing import Optional
 
 from rclpy.node import Node
 
-__all__ = ['ProducerCheck', 'UNKNOWN_NODE']
+__all__ = ['ProducerCheck', 'UNKNOWN_NODE', 'format_endpoint']
 
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'   # rmw's node name of an endpoint whose node is not discovered yet
 GRAPH_RETRY_S = 0.05                   # [s] how often an unnamed producer is looked up again
 # what a verdict about another producer says (vm_msgs_py.producers' own texts)
 FOREIGN_MARKS = (' producers on ', ', not its producer ', ' in place of the producer it served')
 GRAPH_RECHECK_S = 0.5                  # [s] ... and a settled verdict (a producer replaced between two checks)
+
+
+def format_endpoint(gid: str) -> str:
+    """An endpoint's GID as ``ros2 topic info -v`` prints it: all of it (two processes of one program
+    differ in the middle, not at the end)."""
+    return '.'.join(gid[i:i + 2] for i in range(0, len(gid), 2))
 
 
 def _fqn(namespace: str, name: str) -> str:
@@ -88,7 +94,7 @@ class ProducerCheck:
         settled = len(endpoints) == count
         named = [(_fqn(e.node_namespace, e.node_name), bytes(e.endpoint_gid).hex()) for e in endpoints]
         if count > 1 or len(named) > 1:
-            listed = ', '.join(f'{name} (endpoint {gid[-8:]})' for name, gid in named)
+            listed = ', '.join(f'{name} (endpoint {format_endpoint(gid)})' for name, gid in named)
             return f'{max(count, len(named))} producers on {self.topic}: {listed}; ' \
                    f'only {self._expected()} may publish', settled
         if not named:
@@ -97,10 +103,10 @@ class ProducerCheck:
         if self.latched is not None:
             if gid == self.latched[1]:       # the endpoint decides: the graph can forget a node's name
                 return '', True
-            return f'{name} (endpoint {gid[-8:]}) publishes {self.topic} in place of the producer it served, ' \
-                   f'{self.latched[0]} (endpoint {self.latched[1][-8:]})', True
+            return f'{name} (endpoint {format_endpoint(gid)}) publishes {self.topic} in place of the producer it served, ' \
+                   f'{self.latched[0]} (endpoint {format_endpoint(self.latched[1])})', True
         if name.endswith('/' + UNKNOWN_NODE):
-            return f'the publisher of {self.topic} (endpoint {gid[-8:]}) is not named yet', False
+            return f'the publisher of {self.topic} (endpoint {format_endpoint(gid)}) is not named yet', False
         if self.producer and name != self.producer:
             return f'{name} publishes {self.topic}, not its producer {self.producer}', True
         self.latched = (name, gid)
@@ -108,5 +114,5 @@ class ProducerCheck:
 
     def _expected(self) -> str:
         if self.latched is not None:
-            return f'{self.latched[0]} (endpoint {self.latched[1][-8:]})'
+            return f'{self.latched[0]} (endpoint {format_endpoint(self.latched[1])})'
         return self.producer or 'one node'

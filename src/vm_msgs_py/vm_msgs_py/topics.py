@@ -165,10 +165,10 @@ TOPICS: tuple[TopicSpec, ...] = (
               'newest command may drive the base.'),
     TopicSpec('base_motion_enable', '/base/motion_enable', 'std_msgs/msg/Bool', 'latest', _CTRL,
               (_BASE, _PLOTS),
-              "The cell's heartbeat to the base, at the controller's state rate (50 Hz): data true = the "
+              "The cell's heartbeat to the base, every 10 ms (100 Hz): data true = the "
               "cell's controller runs the task: the base may move; false = hold (the controller holds the "
               'arms). The base moves only while the newest value is true and younger than its '
-              'heartbeat.timeout_s (0.1 s), else it decelerates to rest and holds (as diff_drive_controller '
+              'heartbeat.timeout_s (0.05 s, the bridges\' command watchdog), else it decelerates to rest and holds (as diff_drive_controller '
               'does after cmd_vel_timeout). QoS latest: only the newest verdict counts.'),
     TopicSpec('mechanism_reference', '/vm_controller/mechanism_reference',
               'sensor_msgs/msg/JointState', 'default', _CTRL, (_PLOTS,),

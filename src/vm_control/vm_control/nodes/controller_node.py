@@ -10,7 +10,7 @@ then publishes what the loop decided: both arms' ``velocity_controller/commands`
 vm_msgs_py.serialized) and, every ``state_divider`` ticks, its own state (mechanism reference/actual,
 closure reference/actual, errors; the perturbations applied). Where arm 2 rides on a base, the node
 is the base's heartbeat (``/base/motion_enable``: true while the task runs, false while it holds, at
-every change and every ``state_divider`` ticks, and false on its way out): the base moves only while
+every change and every 10 ms, and false on its way out): the base moves only while
 it hears true, so it starts with the task and stops when the controller stops or dies.
 
 Every input has one producer (``producers.<arm>``: the arm's bridge, ``producers.base``: the base;
@@ -55,6 +55,8 @@ _POOR_QUALITY = {'BAD', 'UNACCEPTABLE'}
 # the newest good one is used; 2 ms ticks see 1, a stalled tick a short backlog
 STATE_DEPTH = 10
 TICKS_THREAD = 'vm-ticks'      # the OS name of the thread that runs the control ticks
+# [s] the base's motion enable: five of them within its 0.05 s timeout (a late one does not stop the base)
+HEARTBEAT_PERIOD_S = 0.01
 # the tick thread must not wait a default 5 ms for the GIL whenever the executor thread has work
 GIL_SWITCH_INTERVAL_S = 0.0005
 
@@ -97,6 +99,7 @@ class ControllerNode(Node):
             self.producer_checks[('base', 'odom')] = ProducerCheck(self, self.odom_sub.subscription, s.producers['base'])
         self.enabled: bool | None = None  # the base's heartbeat last sent
         self.beats = 0
+        self.beat_ticks = max(1, round(HEARTBEAT_PERIOD_S * s.rate_hz))
         self.state_pubs = {key: self.create_publisher(cls, topic_name(key), qos_profile(topic_spec(key).qos_kind))
                            for key, cls in (('mechanism_reference', JointState), ('mechanism_actual', JointState),
                                             ('closure_reference', _pose_stamped()),
@@ -299,11 +302,11 @@ class ControllerNode(Node):
         self.commands_published += key == 'arm2'      # both arms get one each tick, arm 2 last
 
     def _heartbeat(self, run: bool) -> None:
-        """The base's motion enable: at once when it changes, else every ``state_divider`` ticks."""
+        """The base's motion enable: at once when it changes, else every HEARTBEAT_PERIOD_S."""
         if self.base_enable is None:
             return
         self.beats += 1
-        if run != self.enabled or self.beats % self.setup.state_divider == 0:
+        if run != self.enabled or self.beats % self.beat_ticks == 0:
             self.base_enable.publish(Bool(data=run))
             self.enabled = run
 

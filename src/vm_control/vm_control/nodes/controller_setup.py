@@ -56,8 +56,7 @@ def parameters(sc: Scenario) -> tuple[Param, ...]:
         Param('resume_ramp_s', 0.5, "the task's fade-in after a stop", 0.0, 10.0, 's'),
         Param('closure_ramp_s', 0.05, "the closure's fade-in (a moving base does not wait)", 0.0, 10.0, 's'),
         Param('odom_timeout_s', 0.1, 'odometry later than this is a loss', 0.001, 5.0, 's'),
-        Param('state_divider', 10, "the controller's state (and the base's heartbeat) every this many ticks",
-              1, 1000, 'ticks'),
+        Param('state_divider', 10, "the controller's state every this many ticks", 1, 1000, 'ticks'),
         Param('discovery_settle_s', DISCOVERY_SETTLE_S, 'no motion before this long after the start '
               '(DDS discovery settling)', 0.0, 60.0, 's'),
         Param('realtime_priority', 0, 'SCHED_FIFO priority of the ticks (0: normal scheduling)',
