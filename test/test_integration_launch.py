@@ -247,3 +247,36 @@ def test_the_launch_ends_with_a_summary_of_errors_rates_and_cpu(launched):
         assert f'{topic} ' in rates, rates
     cpu = [line for line in log if line.startswith('CPU of the whole launch: ')]
     assert cpu and float(cpu[0].split(': ')[1].split(' %')[0]) > 0.0, log
+
+
+def test_the_stop_holds_the_cell_first_and_the_summary_counts_what_the_log_says(launched):
+    """The controller stops first and is waited for, then the rest in reverse start order, the recorder
+    last; nothing of the stop is a warning (no 'safety stop ... gone' of a controller that outlived its
+    inputs); the summary's log counts are the WARN/ERROR/FATAL lines of each node's output."""
+    _, out = launched
+    lines = out.splitlines()
+    log = [line[len('[vm-launch] '):] for line in lines if line.startswith('[vm-launch] ')]
+    spec = launch_spec.load_launch(SCENARIOS[SCENARIO])
+    rest = [n.label for n in reversed(spec.nodes) if n.executable != 'vm-controller']
+    assert log.index('stopping vm_controller first (it holds the cell on its way out)') < \
+        log.index(f'stopping {", ".join(rest)} (reverse start order)') < \
+        log.index('nodes stopped; stopping the recorder last'), log
+    stop_at = lines.index('[vm-launch] stopping vm_controller first (it holds the cell on its way out)')
+    late = [line for line in lines[stop_at:] if ' [WARN] ' in line or ' [ERROR] ' in line or ' [FATAL] ' in line]
+    print(f'\n[stop] lines after the stop began: {len(lines) - stop_at}; warnings/errors among them: {late}')
+    assert not [line for line in late if line.startswith('[vm_controller] ')], late
+    counts: dict[str, dict[str, int]] = {}
+    for line in lines:
+        label, _, rest_of_line = line[1:].partition('] ')
+        for severity in ('WARN', 'ERROR', 'FATAL'):
+            if rest_of_line.startswith(f'[{severity}] '):
+                counts.setdefault(label, {}).setdefault(severity, 0)
+                counts[label][severity] += 1
+    summary = next(line for line in log if line.startswith('log: '))
+    total_w = sum(c.get('WARN', 0) for c in counts.values())
+    total_e = sum(c.get('ERROR', 0) for c in counts.values())
+    print(f'[log] {summary}')
+    assert summary.startswith(f'log: {total_w} warning{"s" if total_w != 1 else ""}, '
+                              f'{total_e} error{"s" if total_e != 1 else ""}'), (summary, counts)
+    for label, by_severity in counts.items():
+        assert f'{label} ' in summary, (label, summary)

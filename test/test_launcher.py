@@ -309,7 +309,8 @@ def test_a_recorder_that_fails_gives_no_summary_of_someone_elses_bag(tmp_path):
     scenario = write_scenario(tmp_path, {'nodes': [{'name': 'idle', 'cmd': STUBBORN}]})
     done = run_launch([scenario, '--record', tmp_path / 'a_file' / 'bag', '--duration', '20'])
     log = lines_of(done.stdout, '[vm-launch] ')
-    assert done.returncode == 1 and any(line.startswith('ERROR: recorder (pid ') for line in log), done.stdout
+    assert done.returncode == 1 and any(line.startswith('ERROR: recorder: ') for line in log), done.stdout
+    assert 'not started (the launch ended first): idle' in log, log          # a launch is whole or not at all
     assert f"no summary: the recorder did not finish {tmp_path / 'a_file' / 'bag'}" in log, log
     assert not any(line.startswith('summary of ') for line in log)
 
@@ -342,9 +343,9 @@ def test_set_values_follow_yaml_rules():
 # ---- real processes ----
 
 def test_nodes_get_name_namespace_params_remaps_and_set_overrides(tmp_path):
-    """The listener exits by itself after 5 messages and is required: the launch then ends, status 0."""
+    """The listener exits by itself after 5 messages (required, as every node by default): the launch
+    then ends, status 0."""
     launch = talker_listener(tmp_path, exit_after_heard=5)
-    launch['nodes'][1]['required'] = True
     scenario = write_scenario(tmp_path, launch)
     done = run_launch([scenario, '--set', 'talker.rate_hz:=50', '--set', 'listener.extra:=on', '--duration', '60'])
     out = done.stdout
@@ -396,16 +397,19 @@ def test_crash_is_reported_and_stubborn_nodes_get_sigterm_then_sigkill(tmp_path)
     launch = {'nodes': [
         {'name': 'no_int', 'cmd': STUBBORN, 'args': ['--ignore', 'SIGINT']},
         {'name': 'no_term', 'cmd': STUBBORN, 'args': ['--ignore', 'SIGINT,SIGTERM']},
-        {'name': 'crasher', 'cmd': DUMMY, 'parameters': {'crash_after_s': 1.5, 'exit_code': 3}, 'required': True},
+        {'name': 'crasher', 'cmd': DUMMY, 'parameters': {'crash_after_s': 1.5, 'exit_code': 3}},
     ]}
     done = run_launch([write_scenario(tmp_path, launch), '--sigterm-timeout', '1', '--sigkill-timeout', '1'])
     out = done.stdout
     assert done.returncode == 1, out
     log = lines_of(out, '[vm-launch] ')
-    died = [line for line in log if line.startswith('ERROR: crasher (pid ')]
-    assert died and 'died: exit code 3 after' in died[0], out
+    # no FATAL/ERROR line: the cause is the exit code and the last line (stdout or stderr, whichever came last)
+    causes = [line[len('ERROR: '):] for line in log if line.startswith('ERROR: crasher: exit code 3, last line: ')]
+    assert causes and causes[0].endswith(('EXIT crash', 'CRASH exit_code=3')), out
+    cause = causes[0]
+    assert any(line.startswith('  crasher (pid ') and 'exited by itself: exit code 3 after' in line for line in log), out
     assert '  [crasher] about to fail, line 2' in log and '  [crasher] CRASH exit_code=3' in log
-    assert 'stopping: required crasher exited' in log
+    assert f'stopping: {cause}' in log
     assert 'no_term, no_int: still running 1 s after SIGINT, sending SIGTERM' in log
     assert 'no_term: still running 1 s after SIGTERM, sending SIGKILL' in log
     assert any(line.startswith('no_int: pid') and 'exit code -15 (SIGTERM)' in line and 'needed SIGTERM' in line
@@ -413,7 +417,7 @@ def test_crash_is_reported_and_stubborn_nodes_get_sigterm_then_sigkill(tmp_path)
     assert any(line.startswith('no_term: pid') and 'exit code -9 (SIGKILL)' in line and 'needed SIGKILL' in line
                for line in log), log
     assert 'GOT SIGINT' in lines_of(out, '[no_int] ') and 'GOT SIGTERM' in lines_of(out, '[no_term] ')
-    assert log[-1] == 'FAILED: not every process ended with exit code 0'
+    assert log[-1] == f'FAILED: {cause}'
 
 
 def test_sigint_to_the_launcher_reaches_every_child(tmp_path):
@@ -487,3 +491,241 @@ def test_the_nodes_after_a_node_with_a_ready_line_start_once_it_is_ready():
                    ready={'slow': 'ready now'})
     stamps = {line.split()[-1]: float(line.split()[2]) for line in out.getvalue().splitlines() if ' stamp ' in line}
     assert stamps['started'] >= stamps['now'], (stamps, err.getvalue())
+
+
+# ---- a launch is whole or not at all: scripted children (no ROS), each line stamped ----
+
+FAKE_NODE = r'''
+import signal, socket, sys, time
+args = sys.argv[1:]
+def say(text):
+    print(f'{text} @{time.time():.6f}', flush=True)
+def on_signal(signum, frame):
+    say('GOT ' + signal.Signals(signum).name)
+    if signum == signal.SIGINT and 'ignore_int' in args:
+        return
+    if 'slow_stop' in args:
+        time.sleep(0.6)
+    say('EXIT')
+    sys.exit(0)
+signal.signal(signal.SIGINT, on_signal)
+signal.signal(signal.SIGTERM, on_signal)
+if 'bind' in args:                      # a bridge: its port, as vm-fri-bridge says it cannot bind
+    port = int(args[args.index('bind') + 1])
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind(('127.0.0.1', port))
+    except OSError as err:
+        print(f'[FATAL] [1798080000.000000000] [fri_bridge]: fri_bridge: Invalid parameter value ({port}) for '
+              f'parameter. Reason: cannot bind 127.0.0.1:{port}: {err}: port', file=sys.stderr, flush=True)
+        sys.exit(2)
+for word in args:
+    if word.startswith(('warn', 'error')):    # warn2: two [WARN] lines
+        kind, n = word.rstrip('0123456789'), int(word.lstrip('warnerror') or 1)
+        for _ in range(n):
+            say(f'[{kind.upper()}] [1798080000.000000000] [fake]: {kind} line')
+time.sleep(0.3)                          # the imports of a real node
+say('[INFO] [1798080000.000000000] [fake]: parameters: x=1')
+if 'die' in args:
+    time.sleep(1.0 if 'late' in args else 0.0)      # late: once the launch runs
+    print('[ERROR] [1798080000.000000000] [fake]: a lesser complaint', file=sys.stderr, flush=True)
+    print('[FATAL] [1798080000.000000000] [fake]: fake: the scenario is bad: gains.task_kp 2000 > 1000',
+          file=sys.stderr, flush=True)
+    sys.exit(2)
+while True:
+    time.sleep(0.05)
+'''
+
+
+def fake(*args) -> list[str]:
+    return [sys.executable, '-c', FAKE_NODE, *map(str, args)]
+
+
+def supervise(nodes, duration_s=None, record=None, stop_first=(), ready_all=True, ports=None, **kw):
+    """Run a Supervisor over scripted children; (exit status, children's stdout, launcher's stderr, supervisor)."""
+    import io
+    out, err = io.StringIO(), io.StringIO()
+    supervisor = launcher.Supervisor(sigterm_timeout_s=kw.pop('sigterm_s', 3.0), sigkill_timeout_s=2.0, out=out, err=err)
+    ready = {label: launcher.NODE_READY for label, _, _ in nodes} if ready_all else {}
+    code = supervisor.run(nodes, record, duration_s, ready=ready, stop_first=stop_first, ports=ports)
+    return code, out.getvalue(), err.getvalue(), supervisor
+
+
+def stamps(output: str, label: str, word: str) -> list[float]:
+    """Times of a child's lines '<word>... @<time>'."""
+    return [float(line.rsplit('@', 1)[1]) for line in output.splitlines()
+            if line.startswith(f'[{label}] {word}') and ' @' in line]
+
+
+def launcher_lines(err: str) -> list[str]:
+    return lines_of(err, '[vm-launch] ')
+
+
+def test_every_node_is_required_unless_it_says_required_false(tmp_path):
+    raw = {'nodes': [{'name': 'a', 'cmd': DUMMY}, {'name': 'b', 'cmd': DUMMY, 'required': False}]}
+    a, b = launch_spec.read_launch(raw, tmp_path / 'x.yaml').nodes
+    assert (a.required, b.required) == (True, False)
+    assert launch_spec.NodeSpec(name='n', label='n').required
+    for name in ('sim_lwr_pa10_mobile', 'exp1_dual_lwr_wool', 'exp2_dual_lwr_hold'):
+        assert all(n.required for n in launch_spec.load_launch(CONFIG / 'scenarios' / f'{name}.yaml').nodes)
+
+
+def test_a_node_not_required_may_end_alone_the_others_run_on():
+    code, out, err, sup = supervise([('subset', fake('die'), False), ('stays', fake(), True)], duration_s=2.0)
+    log = launcher_lines(err)
+    assert code == 1, err                                     # it failed: the status says so
+    assert 'ERROR: subset: the scenario is bad: gains.task_kp 2000 > 1000' in log, err
+    assert 'stopping: --duration 2 s elapsed' in log, err     # ...but it did not end the launch
+    assert stamps(out, 'stays', 'GOT SIGINT'), out
+
+
+def test_a_node_that_dies_running_ends_the_launch_with_its_fatal_line():
+    code, out, err, _ = supervise([('a', fake(), True), ('crash', fake('die', 'late'), True), ('b', fake(), True)],
+                                  duration_s=30.0)
+    log = launcher_lines(err)
+    cause = 'crash: the scenario is bad: gains.task_kp 2000 > 1000'      # FATAL over ERROR, prefixes gone
+    assert code == 1 and f'ERROR: {cause}' in log and f'stopping: {cause}' in log, err
+    assert log[-1] == f'FAILED: {cause}'
+    assert stamps(out, 'a', 'GOT SIGINT') and stamps(out, 'b', 'GOT SIGINT'), out    # the rest stopped
+    assert 'log: 0 warnings, 1 error, 1 fatal (crash 1 error, 1 fatal)' in log, err
+
+
+def test_a_bridge_that_cannot_bind_starts_nothing_after_it():
+    """A second launch's first bridge: one line naming the node and the port, exit 1, no controller,
+    KRC mock nor base started after it."""
+    import socket
+    holder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)     # the other launch's bridge
+    holder.bind(('127.0.0.1', 0))
+    port = holder.getsockname()[1]
+    try:
+        nodes = [('arm1/fri_bridge', fake('bind', port), True), ('vm_controller', fake(), True),
+                 ('fri_mock', fake(), True), ('base_mock', fake(), True)]
+        code, out, err, sup = supervise(nodes, duration_s=30.0, stop_first=['vm_controller'])
+    finally:
+        holder.close()
+    log = launcher_lines(err)
+    cause = f'arm1/fri_bridge: port {port} in use: is another launch running?'
+    assert code == 1, err
+    assert f'ERROR: {cause}' in log and log[-1] == f'FAILED: {cause}', err
+    assert [c.label for c in sup.children] == ['arm1/fri_bridge'], err
+    assert 'not started (the launch ended first): vm_controller, fri_mock, base_mock' in log, err
+    assert not [line for line in log if line.startswith('started ') and 'arm1/fri_bridge' not in line], err
+    assert out == '', out
+
+
+def test_death_causes_are_one_line_and_known_ones_translated():
+    bind = ('[FATAL] [1.0] [fri_bridge]: fri_bridge: Invalid parameter value (49938) for parameter. Reason: '
+            'cannot bind 127.0.0.1:49938: [Errno 98] Address already in use: port')
+    assert launcher.death_cause(['[INFO] [1.0] [x]: hello', bind], 2) == \
+        'port 49938 in use: is another launch running?'
+    mock = ['[FATAL] [1.0] [fri_mock]: fri_mock: [Errno 98] Address already in use']      # names no port
+    assert launcher.death_cause(mock, 2, ports=(50038, 50039), in_use=lambda p: p == 50039) == \
+        'port 50039 in use: is another launch running?'
+    assert launcher.death_cause(mock, 2, ports=(50038, 50039), in_use=lambda p: True) == \
+        'port 50038 or 50039 in use: is another launch running?'
+    assert launcher.death_cause(mock, 2) == 'a port in use: is another launch running?'
+    lines = ['[ERROR] [1.0] [arm1.fri_bridge]: first', '[FATAL] [1.0] [vm_controller]: vm_controller: bad gain',
+             '[ERROR] [1.0] [arm1.fri_bridge]: later']
+    assert launcher.death_cause(lines, 2) == 'bad gain'
+    assert launcher.death_cause(lines[:1] + lines[2:], 1) == 'later'
+    trace = ['Traceback (most recent call last):', '  File "x.py", line 1, in <module>', 'ZeroDivisionError: division by zero']
+    assert launcher.death_cause(trace, 1) == 'ZeroDivisionError: division by zero'
+    assert launcher.death_cause(['working', 'done'], 3) == 'exit code 3, last line: done'
+    assert launcher.death_cause([], -9) == 'exit code -9 (SIGKILL), no output'
+
+
+def test_the_controller_stops_first_and_is_waited_for_then_the_rest_in_reverse_the_recorder_last():
+    nodes = [('fri_mock', fake(), True), ('arm1/fri_bridge', fake(), True), ('vm_controller', fake('slow_stop'), True),
+             ('base_mock', fake(), True)]
+    code, out, err, _ = supervise(nodes, duration_s=1.0, record=fake(), stop_first=['vm_controller'])
+    log = launcher_lines(err)
+    assert code == 0, err
+    assert log.index('stopping vm_controller first (it holds the cell on its way out)') < \
+        log.index('stopping base_mock, arm1/fri_bridge, fri_mock (reverse start order)') < \
+        log.index('nodes stopped; stopping the recorder last'), err
+    controller_out = stamps(out, 'vm_controller', 'EXIT')[0]
+    others_in = [stamps(out, label, 'GOT SIGINT')[0] for label in ('base_mock', 'arm1/fri_bridge', 'fri_mock')]
+    assert all(t > controller_out for t in others_in), (controller_out, others_in)    # waited for: 0.6 s slow
+    recorder_in = stamps(out, 'recorder', 'GOT SIGINT')[0]
+    assert recorder_in > max(stamps(out, label, 'EXIT')[0] for label in ('base_mock', 'arm1/fri_bridge', 'fri_mock'))
+    assert 'log: 0 warnings, 0 errors' in log and log[-1] == 'all stopped cleanly'
+
+
+def test_a_controller_that_ignores_sigint_gets_sigterm_before_the_others_get_sigint():
+    nodes = [('arm1/fri_bridge', fake(), True), ('vm_controller', fake('ignore_int'), True)]
+    code, out, err, _ = supervise(nodes, duration_s=1.0, stop_first=['vm_controller'], sigterm_s=1.0)
+    log = launcher_lines(err)
+    assert code == 0, err                                       # it ended with 0 on SIGTERM
+    assert 'vm_controller: still running 1 s after SIGINT, sending SIGTERM' in log, err
+    assert stamps(out, 'arm1/fri_bridge', 'GOT SIGINT')[0] > stamps(out, 'vm_controller', 'GOT SIGTERM')[0]
+    assert any(line.startswith('vm_controller: pid') and 'needed SIGTERM' in line for line in log), log
+
+
+def test_the_summary_counts_each_nodes_warnings_and_errors():
+    nodes = [('quiet', fake(), True), ('noisy', fake('warn2', 'error1'), True), ('grumpy', fake('warn1'), True)]
+    code, out, err, _ = supervise(nodes, duration_s=1.0)
+    log = launcher_lines(err)
+    assert code == 0, err
+    assert 'log: 3 warnings, 1 error (noisy 2 warnings, 1 error; grumpy 1 warning)' in log, err
+    code, _, err, _ = supervise([('quiet', fake(), True)], duration_s=0.5)
+    assert 'log: 0 warnings, 0 errors' in launcher_lines(err)
+
+
+def test_a_node_still_starting_finishes_its_start_up_before_its_sigint():
+    """Ctrl-C while a node imports: it is given its ready line first, so its own handler stops it."""
+    import io
+    out, err = io.StringIO(), io.StringIO()
+    supervisor = launcher.Supervisor(sigterm_timeout_s=3.0, sigkill_timeout_s=2.0, out=out, err=err)
+    timer = threading.Timer(0.1, lambda: os.kill(os.getpid(), signal.SIGINT))    # during the 0.3 s start-up
+    timer.start()
+    try:
+        code = supervisor.run([('slow', fake(), True), ('next', fake(), True)], None, None,
+                              ready={'slow': launcher.NODE_READY, 'next': launcher.NODE_READY})
+    finally:
+        timer.cancel()
+    log = launcher_lines(err.getvalue())
+    assert code == 0, err.getvalue()
+    assert 'stopping: SIGINT received' in log and 'not started (the launch ended first): next' in log
+    assert stamps(out.getvalue(), 'slow', 'GOT SIGINT')[0] > stamps(out.getvalue(), 'slow', '[INFO]')[0]
+
+
+BASE_NODE = {'name': 'base_mock', 'package': 'vm_fri_mock', 'executable': 'vm-base-mock',
+             'params_file': str(CONFIG / 'params' / 'base_mock.yaml'), 'parameters': {'heartbeat': {'required': False}}}
+
+
+@pytest.mark.parametrize('moment', ['starting', 'running', 'stopping'])
+def test_ctrl_c_at_any_moment_ends_cleanly_without_a_traceback(moment, tmp_path, ros_domain_id):
+    """A real node of the suite (the base mock) and a slow-stopping scripted one; SIGINT to vm-launch
+    while the base mock starts (in its imports), while both run, or again while the launch stops."""
+    script = tmp_path / 'slow_stop.py'
+    script.write_text(FAKE_NODE)
+    launch = {'nodes': [dict(BASE_NODE), {'name': 'slow', 'cmd': ['python', str(script)], 'args': ['slow_stop']}]}
+    proc = subprocess.Popen([*vm_launch_command(), str(write_scenario(tmp_path, launch))], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    seen: list[str] = []
+    reader = threading.Thread(target=lambda: seen.extend(line.rstrip('\n') for line in proc.stdout), daemon=True)
+    reader.start()
+    try:
+        if moment == 'starting':
+            wait_for(lambda: any(line.startswith('[vm-launch] started base_mock') for line in seen), 60.0)
+        else:
+            wait_for(lambda: any(line.startswith('[slow] [INFO]') for line in seen), 60.0, description='both up')
+        proc.send_signal(signal.SIGINT)
+        if moment == 'stopping':
+            wait_for(lambda: any(line.startswith('[slow] GOT SIGINT') for line in seen), 30.0)
+            proc.send_signal(signal.SIGINT)                  # during the stop: ignored, as ros2 launch does
+        assert proc.wait(timeout=60) == 0, '\n'.join(seen)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    reader.join(timeout=10)
+    out = '\n'.join(seen)
+    assert 'Traceback' not in out and 'KeyboardInterrupt' not in out, out
+    assert '[vm-launch] stopping: SIGINT received' in seen and seen[-1] == '[vm-launch] all stopped cleanly', out
+    assert any(line.startswith('[vm-launch] base_mock: pid') and 'exit code 0' in line for line in seen), out
+    if moment == 'starting':
+        assert '[vm-launch] not started (the launch ended first): slow' in seen, out
+        assert any(line.startswith('[vm-launch] waiting for base_mock to finish starting') for line in seen), out
+    if moment == 'stopping':
+        assert '[vm-launch] already stopping (Ctrl-C once more to escalate to SIGTERM, SIGKILL now)' in seen, out
+        assert not any(line.startswith('[slow] GOT SIGTERM') for line in seen), out

@@ -12,7 +12,8 @@
           remappings: {/a: /b}                 # or [[from, to], ...]; targets must be known topics
           args: []                             # argv before --ros-args
           ros_args: []                         # launch_ros ros_arguments (e.g. [-p, x:=1])
-          required: false                      # true: the launch ends when this node exits
+          required: true                       # default: the launch ends when this node exits;
+                                               #   false: it may end on its own (a subset on this host)
       record:                                  # used by vm-launch --record DIR (all optional)
         topics: [joint_states, /base/odom]     # table keys (per arm expanded) or absolute names
         command: [vm-record]                   # argv prefix of the recorder (tests: a helper)
@@ -82,7 +83,7 @@ class NodeSpec:
     remappings: tuple[tuple[str, str], ...] = ()
     args: tuple[str, ...] = ()
     ros_args: tuple[str, ...] = ()
-    required: bool = False
+    required: bool = True                          # a launch is whole or not at all
 
     @property
     def fully_qualified_name(self) -> Optional[str]:
@@ -400,8 +401,8 @@ def ros2_launch_description(scenario: str):
 
     Launch arguments: ``scenario:=PATH`` (another scenario file), ``record:=DIR`` (also run the
     recorder), ``duration:=S`` (shut down after S seconds), ``viz:=true`` (also the live view,
-    :func:`with_viz`, on ``viz_port:=8765``). Nodes with ``required: true`` shut the
-    launch down when they exit. Imports launch and launch_ros, which only a full ROS 2 has.
+    :func:`with_viz`, on ``viz_port:=8765``). Every node but one with ``required: false`` shuts
+    the launch down when it exits. Imports launch and launch_ros, which only a full ROS 2 has.
     """
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction, Shutdown, TimerAction
@@ -477,7 +478,7 @@ def _read_node(s: Section, where: str, expand: _Expander, topics: dict[str, str]
     remappings = s.get('remappings', (dict, list), [])
     args = s.get('args', list, [])
     ros_args = s.get('ros_args', list, [])
-    required = s.get('required', bool, False)
+    required = s.get('required', bool, True)
     s.done()
     if (cmd is None) == (executable is None):
         raise s.error('executable', 'give either executable (with package) or cmd, not both nor neither')

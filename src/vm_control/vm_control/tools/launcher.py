@@ -2,14 +2,30 @@
 
 Starts every node of the scenario's ``launch:`` section (see :mod:`vm_control.tools.launch_spec`) as its
 own process, with the command line launch_ros would build, and supervises them as ``ros2 launch``
-does: each output line is prefixed with ``[label]``; Ctrl-C (SIGINT) or SIGTERM to the launcher,
-``--duration``, the exit of a ``required`` node or of every node ends the launch; then every child
-gets SIGINT, SIGTERM after ``--sigterm-timeout``, SIGKILL after ``--sigkill-timeout`` more, in
-reverse start order. ``--record DIR`` starts the recorder (``vm-record -o DIR``) first and stops it
-last, with SIGINT, so that it finalises the bag. ``--viz`` also starts ``vm-viz``, the live 3D view
-for Foxglove on ws://127.0.0.1:8765 (``--viz-port``, ``--viz-host``). A node that dies is reported with its exit code
-and last lines. Exit status: 0 if every child ended with 0, 1 if not, 2 on bad input (nothing
-started).
+does: each output line is prefixed with ``[label]``. A launch is whole or not at all: every node is
+required unless its ``required: false``, and the exit of a required node (during start-up or the
+run), Ctrl-C (SIGINT) or SIGTERM to the launcher, ``--duration`` or the exit of every node ends it.
+The nodes start one after another: a node of the suite (its node runner logs ``parameters: ...``
+once it is built: sockets bound, parameters checked) is waited for before the next starts (at most
+READY_TIMEOUT_S), and a node that has died by then ends the launch before anything else starts (a
+second launch's bridge that got as far as its publishers would be a second producer to the first
+cell). Its cause is one
+line, from its last output lines ("arm1/fri_bridge: port 49938 in use: is another launch
+running?", else its FATAL or ERROR line), and the last line of the launch says it again.
+
+The stop leaves nothing moving: the cell's controller (``vm-controller``: zero commands and a false
+``/base/motion_enable`` on its way out) gets SIGINT first and is waited for, then the other nodes
+in reverse start order, the recorder last (``--record DIR``: ``vm-record -o DIR``, started first,
+so that it finalises the bag). In each step a child still running gets SIGTERM after
+``--sigterm-timeout``, SIGKILL after ``--sigkill-timeout`` more; as in ``ros2 launch``, a Ctrl-C
+during the stop is ignored (said once), the one after it escalates the step at once. A node still
+starting is given the rest of its start-up (its ready line) before its SIGINT, so that it is
+stopped by its own handler, not interrupted in its imports. ``--viz`` also starts
+``vm-viz``, the live 3D view for Foxglove on ws://127.0.0.1:8765 (``--viz-port``, ``--viz-host``).
+
+The end is a summary: each process's exit, run time, CPU, and the WARN/ERROR/FATAL lines of its
+output (``log: 0 warnings, 0 errors``, or the counts per node). Exit status: 0 if every started child
+ended with 0 (a Ctrl-C at any moment included), 1 if not, 2 on bad input (nothing started).
 
 Children run in their own process groups (a terminal's Ctrl-C reaches the launcher only, which
 decides the order) and get SIGTERM if the launcher itself dies. Their environment has
@@ -25,9 +41,11 @@ import ctypes
 import json
 import os
 import pathlib
+import re
 import shlex
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -43,12 +61,22 @@ from vm_control.tools.proc_cpu import cpu_seconds
 from vm_msgs_py.env import ensure_localhost_discovery, localhost_env
 
 PROG = 'vm-launch'
-RECORDER_STARTUP_S = 2.0       # [s] at most, waiting for the recorder's first output line before the nodes
+RECORDER_STARTUP_S = 2.0       # [s] at most, waiting for the recorder's ready line before the nodes
+RECORDER_READY = ']: Recording to '   # vm-record's line once it is subscribed and its bag is open
 READY_TIMEOUT_S = 20.0         # [s] at most, waiting for a node's ready line (run(ready=...)) before the next
+NODE_READY = ']: parameters: '  # the node runner's line once a suite node is built (vm_msgs_py.node_runner)
+CONTROLLER_EXECUTABLE = 'vm-controller'   # stopped first: it holds the cell on its way out
 LAST_LINES = 15                # lines of output kept per child for the death report
 _POLL_S = 0.05
 PROGRESS_PERIOD_S = 10.0       # [s] default: how often a running launch says how far it is (and its CPU)
 _PR_SET_PDEATHSIG = 1
+# a child's output line of a ROS log severity ([WARN] [stamp] [logger]: text), and a Python traceback
+_SEVERITY = re.compile(r'^\[(WARN|WARNING|ERROR|FATAL)\]\s')
+_ROS_PREFIX = re.compile(r'^\[(?:DEBUG|INFO|WARN|WARNING|ERROR|FATAL)\]\s+\[[^\]]*\]\s+\[([^\]]*)\]:\s*')
+_TRACEBACK = 'Traceback (most recent call last):'
+_BIND_IN_USE = re.compile(r'cannot bind \S*?:(\d+)\b.*Address already in use')
+_IN_USE = 'Address already in use'
+_IN_USE_HINT = 'is another launch running?'
 
 
 @dataclass
@@ -67,8 +95,12 @@ class Child:
     reported: bool = False
     cpu_s: Optional[float] = None          # [s] user + system CPU at the last reading (while running)
     cpu_read_s: float = 0.0                # monotonic time of that reading
-    ready_text: Optional[str] = None       # a line containing this says the child is ready
+    ready_text: Optional[str] = None       # a line containing this says the child is ready ('': any line)
     ready: threading.Event = field(default_factory=threading.Event)
+    ports: tuple[int, ...] = ()            # the ports it binds (a hint for the cause of its death)
+    stop_first: bool = False               # the cell's controller: stopped, and waited for, before the rest
+    log_counts: collections.Counter = field(default_factory=collections.Counter)   # WARN / ERROR / FATAL lines
+    cause: Optional[str] = None            # why it ended by itself with a failure, one line
 
     def read_cpu(self) -> Optional[float]:
         """Update cpu_s from /proc while the child runs; the CPU it used since the last reading [s]."""
@@ -93,11 +125,22 @@ class Child:
     def running(self) -> bool:
         return self.popen is not None and self.popen.poll() is None
 
+    def starting(self) -> bool:
+        """Running, with a ready line to come (a signal now would interrupt its start-up)."""
+        return self.ready_text is not None and not self.ready.is_set() and self.running()
+
     def how_ended(self) -> str:
         if not self.signals_sent:
             return 'exited by itself'
         last = self.signals_sent[-1]
         return 'stopped by SIGINT' if last == 'SIGINT' else f'needed {last}'
+
+    def count_line(self, text: str) -> None:
+        match = _SEVERITY.match(text)
+        if match:
+            self.log_counts['WARN' if match.group(1) == 'WARNING' else match.group(1)] += 1
+        elif text.startswith(_TRACEBACK):
+            self.log_counts['ERROR'] += 1
 
 
 def describe_exit(code: Optional[int]) -> str:
@@ -109,6 +152,54 @@ def describe_exit(code: Optional[int]) -> str:
         except ValueError:
             return f'exit code {code}'
     return f'exit code {code}'
+
+
+def port_in_use(port: int, host: str = '127.0.0.1') -> bool:
+    """True if ``host:port`` cannot be bound now, for UDP or TCP (another process holds it)."""
+    for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
+        with socket.socket(socket.AF_INET, kind) as sock:
+            try:
+                sock.bind((host, port))
+            except OSError:
+                return True
+    return False
+
+
+def _message(line: str) -> str:
+    """A ROS log line's text without '[SEVERITY] [stamp] [logger]: ' (and the node runner's 'name: ')."""
+    text = line.strip()
+    match = _ROS_PREFIX.match(text)
+    if match:
+        text = text[match.end():]
+        own = match.group(1).rsplit('.', 1)[-1] + ': '
+        text = text[len(own):] if text.startswith(own) else text
+    return text
+
+
+def death_cause(lines: Sequence[str], code: Optional[int], ports: Sequence[int] = (),
+                in_use=port_in_use) -> str:
+    """Why a child ended, one line, from its last output ``lines``: a port in use (named, and the
+    question whether another launch runs), else its last FATAL, else ERROR line, else the last line of
+    a traceback, else its exit code and last line. ``ports``: those it binds, for a bind error that
+    names none (``in_use(port)`` tells which of them another process holds)."""
+    for line in reversed(lines):
+        match = _BIND_IN_USE.search(line)
+        if match:
+            return f'port {match.group(1)} in use: {_IN_USE_HINT}'
+    if any(_IN_USE in line for line in lines):
+        busy = [p for p in ports if in_use(p)] or list(ports)
+        which = f'port {" or ".join(str(p) for p in busy)}' if busy else 'a port'
+        return f'{which} in use: {_IN_USE_HINT}'
+    for severity in ('FATAL', 'ERROR'):
+        for line in reversed(lines):
+            if line.startswith(f'[{severity}]'):
+                return _message(line)
+    if any(line.startswith(_TRACEBACK) for line in lines):
+        last = next((line for line in reversed(lines) if line.strip() and not line.startswith(' ')), '')
+        if last and not last.startswith(_TRACEBACK):
+            return last.strip()
+    last = next((line.strip() for line in reversed(lines) if line.strip()), None)
+    return describe_exit(code) + (f', last line: {last}' if last else ', no output')
 
 
 class Supervisor:
@@ -123,9 +214,14 @@ class Supervisor:
         self.out = out or sys.stdout                     # children's stdout lines
         self.err = err or sys.stderr                     # children's stderr lines and the launcher's own
         self.children: list[Child] = []
+        self.not_started: list[str] = []                 # nodes the launch ended before
         self.stop_reason: Optional[str] = None
+        self.failure: Optional[str] = None               # the first death that ended the launch, one line
         self.signal_count = 0
         self.failed_to_start = False
+        self._all_started = False                        # every node of the launch has been started
+        self._force_from = 1                             # a signal count from which the stop escalates at once
+        self._noted_signals = 0
         self._print_lock = threading.Lock()
         self._env = localhost_env(PYTHONUNBUFFERED='1')
 
@@ -140,6 +236,7 @@ class Supervisor:
         for raw in iter(stream.readline, b''):
             text = raw.decode('utf-8', 'replace').rstrip('\r\n')
             child.lines.append(text)
+            child.count_line(text)
             if child.ready_text is not None and child.ready_text in text:
                 child.ready.set()
             with self._print_lock:
@@ -151,8 +248,9 @@ class Supervisor:
 
     # ---- processes ----
 
-    def spawn(self, label: str, cmd: list[str], required: bool, ready_text: Optional[str] = None) -> Child:
-        child = Child(label, cmd, required, ready_text=ready_text)
+    def spawn(self, label: str, cmd: list[str], required: bool, ready_text: Optional[str] = None,
+              ports: Sequence[int] = (), stop_first: bool = False) -> Child:
+        child = Child(label, cmd, required, ready_text=ready_text, ports=tuple(ports), stop_first=stop_first)
         self.children.append(child)
         try:
             child.popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
@@ -161,6 +259,7 @@ class Supervisor:
         except OSError as exc:
             self.log(f'ERROR: cannot start {label}: {exc}')
             self.failed_to_start = True
+            self.failure = self.failure or f'{label}: cannot start: {exc}'
             self.stop_reason = self.stop_reason or f'{label} could not start'
             return child
         child.started_s = time.monotonic()
@@ -188,21 +287,27 @@ class Supervisor:
             for reader in child.readers:                # let the last lines arrive before reporting
                 reader.join(timeout=1.0)
             code = child.popen.returncode
+            ran = f'{describe_exit(code)} after {child.ended_s - child.started_s:.1f} s'
             if code != 0:
                 child.reported = True
+                child.cause = death_cause(list(child.lines), code, child.ports)
                 tail = '\n'.join(f'[{PROG}]   [{child.label}] {line}' for line in child.lines)
                 tail = tail or f'[{PROG}]   (no output)'
-                self.log(f'ERROR: {child.label} (pid {child.popen.pid}) died: {describe_exit(code)} after '
-                         f'{child.ended_s - child.started_s:.1f} s; last lines:\n{tail}')
+                when = 'while starting' if child.ready_text is not None and not child.ready.is_set() else 'by itself'
+                self.log(f'ERROR: {child.label}: {child.cause}\n[{PROG}]   {child.label} (pid {child.popen.pid}) '
+                         f'exited {when}: {ran}; its last lines:\n{tail}')
             else:
                 self.log(f'{child.label} (pid {child.popen.pid}) exited by itself with exit code 0')
-            if not stopping and self.stop_reason is None:
-                if child.required:
-                    self.stop_reason = f'required {child.label} exited'
-                elif child.label == RECORDER_LABEL:
-                    self.stop_reason = 'the recorder exited'
+            if stopping or self.stop_reason is not None:
+                continue
+            if child.required:
+                self.stop_reason = f'{child.label}: {child.cause}' if code != 0 else \
+                    f'required {child.label} exited'
+                if code != 0:
+                    self.failure = self.stop_reason
         nodes = [c for c in self.children if c.label != RECORDER_LABEL]
-        if not stopping and self.stop_reason is None and nodes and all(c.ended_s is not None for c in nodes):
+        if not stopping and self.stop_reason is None and self._all_started and nodes \
+                and all(c.ended_s is not None for c in nodes):
             self.stop_reason = 'every node exited'
 
     def stop(self, children: Sequence[Child]) -> None:
@@ -225,78 +330,129 @@ class Supervisor:
             seen = self.signal_count
             deadline = time.monotonic() + timeout_s
             while any(c.running() for c in running) and time.monotonic() < deadline:
-                if self.signal_count > seen:            # another Ctrl-C: escalate now
-                    break
+                self._note_signals()
+                if self.signal_count > seen and self.signal_count >= self._force_from:
+                    break                               # Ctrl-C twice more during the stop: escalate now
                 time.sleep(_POLL_S)
             self.reap(stopping=True)
 
+    def _note_signals(self) -> None:
+        """Say once that a Ctrl-C during the stop was heard: one is ignored, the one after escalates."""
+        if self.signal_count > self._noted_signals:
+            self._noted_signals = self.signal_count
+            if self.signal_count < self._force_from:
+                self.log('already stopping (Ctrl-C once more to escalate to SIGTERM, SIGKILL now)')
+
+    def stop_all(self, recorder: Optional[Child]) -> None:
+        """The stop that leaves nothing moving: the controller first, then the other nodes in reverse
+        start order, the recorder last; a node still starting first finishes its start-up."""
+        nodes = [c for c in reversed(self.children) if c is not recorder]
+        # as ros2 launch, a Ctrl-C during the stop is ignored (a SIGTERM right after SIGINT may catch a
+        # node in its shutdown, before its handler is back); the one after it escalates
+        self._force_from = self.signal_count + 2
+        self._noted_signals = self.signal_count
+        self._finish_startup([c for c in self.children if c.starting()])
+        first = [c for c in nodes if c.stop_first and c.running()]
+        rest = [c for c in nodes if not c.stop_first and c.running()]
+        if first:
+            self.log(f'stopping {", ".join(c.label for c in first)} first (it holds the cell on its way out)')
+            self.stop(first)
+        if rest:
+            self.log(f'stopping {", ".join(c.label for c in rest)} (reverse start order)')
+            self.stop(rest)
+        if recorder is not None and recorder.running():
+            self.log('nodes stopped; stopping the recorder last')
+            self.stop([recorder])
+
+    def _finish_startup(self, starting: Sequence[Child]) -> None:
+        """Give the children still starting their ready line (or exit) before their SIGINT: a Python
+        node interrupted in its imports ends with a traceback. Another Ctrl-C cuts this short."""
+        if not starting:
+            return
+        self.log(f'waiting for {", ".join(c.label for c in starting)} to finish starting (at most '
+                 f'{READY_TIMEOUT_S:g} s), then stopping')
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while any(c.starting() for c in starting) and time.monotonic() < deadline \
+                and self.signal_count < self._force_from:
+            self._note_signals()
+            time.sleep(_POLL_S)
+        self.reap(stopping=True)
+
     def run(self, nodes: Sequence[tuple[str, list[str], bool]], record_cmd: Optional[list[str]],
-            duration_s: Optional[float], ready: Optional[dict[str, str]] = None) -> int:
+            duration_s: Optional[float], ready: Optional[dict[str, str]] = None,
+            stop_first: Sequence[str] = (), ports: Optional[dict[str, Sequence[int]]] = None,
+            record_ready: str = '') -> int:
         """Run the launch to its end; return the exit status (0: every child ended with 0).
 
         ``ready``: label -> text; the nodes after such a node start once a line of its output
-        contains the text (or it exits, or READY_TIMEOUT_S pass).
+        contains the text (or it exits, or READY_TIMEOUT_S pass). ``stop_first``: labels stopped,
+        and waited for, before the others (the cell's controller). ``ports``: label -> the ports the
+        node binds (named when it dies of a port in use without naming it). ``record_ready``: the
+        recorder's ready line ('': its first line).
         """
-        ready = ready or {}
+        ready, ports = ready or {}, ports or {}
         handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
         previous = {s: signal.signal(s, self._on_signal) for s in handled}
         recorder = None
         try:
-            if record_cmd:
-                recorder = self.spawn(RECORDER_LABEL, record_cmd, required=True)
-                deadline = time.monotonic() + RECORDER_STARTUP_S
-                while (recorder.running() and not recorder.lines and self.stop_reason is None
-                       and time.monotonic() < deadline):
-                    time.sleep(_POLL_S)
-                self.reap()
-            for label, cmd, required in nodes:
-                if self.stop_reason is not None:
-                    break
-                child = self.spawn(label, cmd, required, ready.get(label))
-                if label in ready:
-                    self._wait_ready(child)
-            start = time.monotonic()
-            deadline = None if duration_s is None else start + duration_s
-            next_progress = start + self.progress_period_s
-            for child in self.children:
-                child.read_cpu()
-            while self.stop_reason is None:
-                self.reap()
-                now = time.monotonic()
-                if deadline is not None and now >= deadline and self.stop_reason is None:
-                    self.stop_reason = f'--duration {duration_s:g} s elapsed'
-                elif now >= next_progress:
-                    total = f' of {duration_s:g}' if duration_s is not None else ''
-                    self.log(f'running: {now - start:.0f}{total} s, {len(self.children)} processes, '
-                             f'{self._cpu_since_last(self.progress_period_s)}')
-                    next_progress += self.progress_period_s
-                time.sleep(_POLL_S)
-            self.log(f'stopping: {self.stop_reason}')
-        finally:
-            for child in self.children:
-                child.read_cpu()               # the last reading, before the stop reaps them
             try:
-                self.stop([c for c in reversed(self.children) if c is not recorder])
-                if recorder is not None and recorder.running():
-                    self.log('nodes stopped; stopping the recorder last')
-                    self.stop([recorder])
+                if record_cmd:
+                    recorder = self.spawn(RECORDER_LABEL, record_cmd, required=True, ready_text=record_ready)
+                    self._wait_ready(recorder, RECORDER_STARTUP_S, quiet=True)
+                for index, (label, cmd, required) in enumerate(nodes):
+                    self.reap()                         # a death between starts: nothing more starts
+                    if self.stop_reason is not None:
+                        self.not_started = [n[0] for n in nodes[index:]]
+                        break
+                    child = self.spawn(label, cmd, required, ready.get(label), ports.get(label, ()),
+                                       label in stop_first)
+                    if label in ready:
+                        self._wait_ready(child)
+                else:
+                    self._all_started = True
+                self.reap()
+                start = time.monotonic()
+                deadline = None if duration_s is None else start + duration_s
+                next_progress = start + self.progress_period_s
+                for child in self.children:
+                    child.read_cpu()
+                while self.stop_reason is None:
+                    self.reap()
+                    now = time.monotonic()
+                    if deadline is not None and now >= deadline and self.stop_reason is None:
+                        self.stop_reason = f'--duration {duration_s:g} s elapsed'
+                    elif now >= next_progress:
+                        total = f' of {duration_s:g}' if duration_s is not None else ''
+                        self.log(f'running: {now - start:.0f}{total} s, {len(self.children)} processes, '
+                                 f'{self._cpu_since_last(self.progress_period_s)}')
+                        next_progress += self.progress_period_s
+                    time.sleep(_POLL_S)
+                self.log(f'stopping: {self.stop_reason}')
             finally:
-                for sig, handler in previous.items():
-                    signal.signal(sig, handler)
-        for child in self.children:
-            for reader in child.readers:
-                reader.join(timeout=2.0)
-        self.reap(stopping=True)
-        return self.summary()
+                for child in self.children:
+                    child.read_cpu()               # the last reading, before the stop reaps them
+                self.stop_all(recorder)
+            for child in self.children:
+                for reader in child.readers:
+                    reader.join(timeout=2.0)
+            self.reap(stopping=True)
+            return self.summary()
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
-    def _wait_ready(self, child: Child) -> None:
-        deadline = time.monotonic() + READY_TIMEOUT_S
-        while (not child.ready.is_set() and child.running() and self.stop_reason is None
+    def _wait_ready(self, children: Child | Sequence[Child], timeout_s: float = READY_TIMEOUT_S,
+                    quiet: bool = False) -> None:
+        children = [children] if isinstance(children, Child) else list(children)
+        deadline = time.monotonic() + timeout_s
+        while (any(c.starting() for c in children) and self.stop_reason is None
                and time.monotonic() < deadline):
+            self.reap()                                 # an earlier node's death ends the wait too
             time.sleep(_POLL_S)
         self.reap()
-        if not child.ready.is_set() and child.running():
-            self.log(f'{child.label} did not say it is ready within {READY_TIMEOUT_S:g} s; starting the others')
+        late = [c.label for c in children if c.starting()]
+        if not quiet and late and self.stop_reason is None:
+            self.log(f'{", ".join(late)} did not say ready within {timeout_s:g} s; starting the others')
 
     def _cpu_since_last(self, period_s: float) -> str:
         """'CPU 135 % (a 40 %, b 20 %, ...)' of one core over the last period, busiest first."""
@@ -306,6 +462,18 @@ class Supervisor:
             return 'CPU unknown'
         parts = ', '.join(f'{label} {100.0 * u / period_s:.0f} %' for label, u in used)
         return f'CPU {100.0 * sum(u for _, u in used) / period_s:.0f} % of one core ({parts})'
+
+    def log_summary(self) -> str:
+        """'log: 0 warnings, 0 errors', or with the counts per node: what the children's output holds."""
+        def counts(counter: collections.Counter, always: bool) -> str:
+            parts = [(counter['WARN'], 'warning'), (counter['ERROR'], 'error')]
+            parts += [(counter['FATAL'], 'fatal')] if counter['FATAL'] else []
+            return ', '.join(f'{n} {word}{"s" if n != 1 and word != "fatal" else ""}'
+                             for n, word in parts if always or n)
+        total = sum((c.log_counts for c in self.children), collections.Counter())
+        per_node = '; '.join(f'{c.label} {counts(c.log_counts, False)}' for c in self.children
+                             if sum(c.log_counts.values()))
+        return f'log: {counts(total, True)}' + (f' ({per_node})' if per_node else '')
 
     def summary(self) -> int:
         ok = not self.failed_to_start
@@ -323,11 +491,18 @@ class Supervisor:
             if code != 0 and not child.reported and child.lines:
                 self.log('  last lines:\n' + '\n'.join(f'[{PROG}]   [{child.label}] {line}'
                                                         for line in list(child.lines)[-5:]))
+        if self.not_started:
+            self.log(f'not started (the launch ended first): {", ".join(self.not_started)}')
         shares = [c.cpu_percent() for c in self.children]
         if any(share is not None for share in shares):
             self.log(f'CPU of the whole launch: {sum(x for x in shares if x is not None):.0f} % of one core '
                      f'(each process averaged over its run; {os.cpu_count()} cores here)')
-        self.log('all stopped cleanly' if ok else 'FAILED: not every process ended with exit code 0')
+        self.log(self.log_summary())
+        if ok:
+            self.log('all stopped cleanly')
+        else:
+            self.log(f'FAILED: {self.failure}' if self.failure else
+                     'FAILED: not every process ended with exit code 0')
         return 0 if ok else 1
 
 
@@ -406,6 +581,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         except VmError as exc:
             print(f'{PROG}: error: {_one_line(exc)}', file=sys.stderr)
             return 2
+        except KeyboardInterrupt:
+            print(f'[{PROG}] interrupted before anything started', file=sys.stderr)
+            return 0
         if args.dry_run:
             for label, cmd in ([(RECORDER_LABEL, record_cmd)] if record_cmd else []) + [n[:2] for n in nodes]:
                 print(f'{label}: {shlex.join(cmd)}')
@@ -414,17 +592,47 @@ def main(argv: Optional[list[str]] = None) -> int:
             return 0
         ensure_localhost_discovery()
         supervisor = Supervisor(args.sigterm_timeout, args.sigkill_timeout, progress_period_s=args.progress)
-        code = supervisor.run(nodes, record_cmd, args.duration, ready={VIZ_LABEL: VIZ_READY} if args.viz else None)
+        code = supervisor.run(nodes, record_cmd, args.duration, ready=_ready_lines(spec),
+                              stop_first=[n.label for n in spec.nodes if n.executable == CONTROLLER_EXECUTABLE],
+                              ports={n.label: _bound_ports(n) for n in spec.nodes},
+                              record_ready='' if args.record_command else RECORDER_READY)
         recorder = next((c for c in supervisor.children if c.label == RECORDER_LABEL), None)
         if args.record and not args.record_command:
             if recorder is not None and recorder.returncode == 0:
-                _summarize(pathlib.Path(args.record), spec.scenario_path)
+                try:
+                    _summarize(pathlib.Path(args.record), spec.scenario_path)
+                except KeyboardInterrupt:
+                    supervisor.log(f'summary interrupted; the bag is complete: {args.record}')
             else:
                 supervisor.log(f'no summary: the recorder did not finish {args.record}')
         return code
+    except KeyboardInterrupt:            # between the stop and the summary: everything has ended
+        print(f'[{PROG}] interrupted', file=sys.stderr)
+        return 0
     finally:
         if params_dir is not None:
             shutil.rmtree(params_dir, ignore_errors=True)
+
+
+# (package, executable) of the suite's nodes, all run by vm_msgs_py.node_runner (its NODE_READY line)
+_SUITE_NODES = {('vm_control', 'vm-controller'), ('vm_control', 'vm-viz'), ('vm_fri_mock', 'vm-fri-bridge'),
+                ('vm_fri_mock', 'vm-fri-mock'), ('vm_fri_mock', 'vm-base-mock')}
+
+
+def _ready_lines(spec) -> dict[str, str]:
+    """label -> the line that says the node is up: the node runner's for the nodes of the suite (once
+    built: sockets bound, parameters checked), vm-viz's VIZ_READY; nodes of other executables
+    (``cmd:``) have none and are not waited for."""
+    ready = {n.label: NODE_READY for n in spec.nodes if (n.package, n.executable) in _SUITE_NODES}
+    ready.update({n.label: VIZ_READY for n in spec.nodes if n.label == VIZ_LABEL})
+    return ready
+
+
+def _bound_ports(node) -> tuple[int, ...]:
+    """The ports a node's parameters say it binds: ``port`` (a bridge, vm-viz) and ``<arm>.local_port``
+    (the KRC mock's arms, pinned by pin_krc_ports)."""
+    return tuple(v for k, v in node.parameters.items() if (k == 'port' or k.endswith('.local_port'))
+                 and isinstance(v, int) and not isinstance(v, bool) and v > 0)
 
 
 def _summarize(bag: pathlib.Path, scenario_path: pathlib.Path) -> None:
