@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import socket
 import subprocess
 import sys
@@ -31,8 +30,8 @@ import time
 
 import numpy as np
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(120, 200)))
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'LOCALHOST'
+from _common import loopback  # noqa: E402
+loopback()
 
 from vm_fri_mock.fri import FriControl, FriQuality, FriState, MsrDatagram, decode_cmd, encode_msr, next_seq  # noqa: E402
 

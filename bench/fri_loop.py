@@ -47,7 +47,6 @@ import argparse
 import ast
 import math
 import os
-import random
 import signal
 import socket
 import struct
@@ -59,8 +58,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'       # loopback only, whatever the shell says
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(120, 200)))
+from _common import cpu_s, free_udp_port, loopback, stop_process  # noqa: E402
+loopback()
 
 import numpy as np
 from vm_fri_mock.fri import (CMD_SIZE, JNT_IMP_FLAGS, MSR_SIZE, CmdDatagram, FriQuality, FriState,
@@ -294,19 +293,6 @@ def run_inprocess(kind: str, cycle_s: float, seconds: float, realtime: int, move
 
 # ---- the two node processes --------------------------------------------------------------------------
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
-
-
-def _cpu_s(pid: int) -> float:
-    """utime + stime [s] of a process (/proc/<pid>/stat fields 14, 15)."""
-    with open(f'/proc/{pid}/stat', encoding='ascii') as f:
-        fields = f.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
 class Observer:
     """A ROS node here: the mock's /fri_mock/status, the bridge's /arm1/fri_status, commands to the bridge."""
 
@@ -361,15 +347,9 @@ class Observer:
 
 
 def _stop_process(proc: subprocess.Popen, name: str, run: Run) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        out, _ = proc.communicate(timeout=30)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, _ = proc.communicate(timeout=10)
-    if proc.returncode != 0:
-        run.notes.append(f'{name} exited {proc.returncode}: {out.strip().splitlines()[-1:] if out else ""}')
+    code, out = stop_process(proc)
+    if code != 0:
+        run.notes.append(f'{name} exited {code}: {out.strip().splitlines()[-1:] if out else ""}')
     for line in (out or '').splitlines():
         if 'SCHED_FIFO' in line or 'normal scheduling' in line:
             run.notes.append(f'{name}: {line.strip()}')
@@ -377,7 +357,7 @@ def _stop_process(proc: subprocess.Popen, name: str, run: Run) -> None:
 
 def run_processes(kind: str, cycle_s: float, seconds: float, realtime: int, move: bool, obs: Observer) -> Run:
     run = Run(kind, cycle_s)
-    port, krc_port = _free_udp_port(), _free_udp_port()
+    port, krc_port = free_udp_port(), free_udp_port()
     env = dict(os.environ)
     rt = ['-p', f'realtime_priority:={realtime}']
     fd, latency_file = tempfile.mkstemp(suffix='.npy')
@@ -405,7 +385,7 @@ def run_processes(kind: str, cycle_s: float, seconds: float, realtime: int, move
             return m.get('quality') in ('OK', 'PERFECT') and (kind == 'echo' or m.get('state') == 'CMD')
         wait_until(up, 90.0, f'the {kind} link up through the processes')
         time.sleep(0.3)                           # a fresh status after the switch
-        c0, cpu0 = obs.counters(), (_cpu_s(mock.pid), _cpu_s(peer.pid))
+        c0, cpu0 = obs.counters(), (cpu_s(mock.pid), cpu_s(peer.pid))
         t0, wall0 = time.monotonic(), time.time_ns()
         next_sample = t0 + SAMPLE_S
         while (now := time.monotonic()) < t0 + seconds:
@@ -419,7 +399,7 @@ def run_processes(kind: str, cycle_s: float, seconds: float, realtime: int, move
                     run.windows_us.append((float(b['answer_latency_median_us']), float(b['answer_latency_p99_us'])))
             time.sleep(1.0 / COMMAND_HZ)
         run.window_s, wall1, run.load_average = time.monotonic() - t0, time.time_ns(), os.getloadavg()[0]
-        cpu1, c1 = (_cpu_s(mock.pid), _cpu_s(peer.pid)), obs.counters()
+        cpu1, c1 = (cpu_s(mock.pid), cpu_s(peer.pid)), obs.counters()
         run.cpu['vm-fri-mock'] = 100.0 * (cpu1[0] - cpu0[0]) / run.window_s
         run.cpu['vm-fri-bridge' if kind == 'bridge' else 'echo process'] = 100.0 * (cpu1[1] - cpu0[1]) / run.window_s
         run.tx, run.on_time, run.late, run.drops = (c1[i] - c0[i] for i in range(4))

@@ -22,14 +22,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import threading
 import time
 
 import numpy as np
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(120, 200)))
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'LOCALHOST'
+from _common import loopback  # noqa: E402
+loopback()
 
 
 def lateness(seconds: float, period_s: float, fifo_priority: int | None) -> tuple[np.ndarray, str]:

@@ -20,11 +20,9 @@ Loopback only: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_DOMAIN_
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import pathlib
-import random
 import subprocess
 import sys
 import tempfile
@@ -33,8 +31,8 @@ import time
 
 import numpy as np
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(120, 200)))
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'LOCALHOST'
+from _common import loopback, run_arguments  # noqa: E402
+loopback()
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 SCENARIO = REPO / 'config' / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
@@ -224,10 +222,9 @@ def bag_figures(bag: pathlib.Path, plots: pathlib.Path) -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--seconds', type=float, default=60.0, help='[s] main job duration (default 60)')
+    ap = run_arguments(__doc__, seconds=60.0, seconds_help='main job duration',
+                       keep='run directory to keep (default: a temp dir)')
     ap.add_argument('--idle-seconds', type=float, default=20.0, help='[s] machine-alone measurement (0: skip)')
-    ap.add_argument('--keep', type=pathlib.Path, default=None, help='run directory to keep (default: a temp dir)')
     ap.add_argument('--set', action='append', default=[], metavar='NODE.PARAM:=VALUE',
                     help='passed to vm-launch --set (repeatable), to measure a variant')
     ap.add_argument('--threads', action='store_true', help='also print each process\'s threads (CPU, runnable-wait)')

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import shutil
 import signal
 import subprocess
@@ -34,9 +33,8 @@ import threading
 import time
 from pathlib import Path
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(120, 200)))
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') \
-    or 'LOCALHOST'
+from _common import cpu_s, loopback  # noqa: E402
+loopback()
 
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
@@ -185,11 +183,6 @@ def measure_latency(sender: Sender, executor_name: str, duration_s: float,
             'lost': sent - len(seqs)}
 
 
-def _cpu_s(pid: int) -> float:
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
 def bare_throughput(sender: Sender, executor_name: str, step_s: float,
                     rates: list[float]) -> dict:
     ctx = Context()
@@ -229,10 +222,10 @@ def recorder_throughput(sender: Sender, executor: str, step_s: float, rates: lis
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     thread = sender.start('ramp ' + ' '.join(str(x) for x in [step_s, *rates]))
     thread.go.wait(60)  # type: ignore[attr-defined]
-    cpu0, wall0 = _cpu_s(proc.pid), time.monotonic()
+    cpu0, wall0 = cpu_s(proc.pid), time.monotonic()
     thread.join()
     time.sleep(0.5)
-    cpu = (_cpu_s(proc.pid) - cpu0) / (time.monotonic() - wall0)
+    cpu = (cpu_s(proc.pid) - cpu0) / (time.monotonic() - wall0)
     proc.send_signal(signal.SIGINT)
     proc.wait(30)
     counts = [0] * len(rates)

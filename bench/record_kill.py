@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -24,8 +23,8 @@ import textwrap
 import time
 from pathlib import Path
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(120, 200)))
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'LOCALHOST'
+from _common import loopback  # noqa: E402
+loopback()
 
 BIN = Path(sys.executable).parent
 TOPICS = ('/arm1/joint_states', '/arm2/joint_states', '/arm1/velocity_controller/commands',

@@ -17,18 +17,15 @@ Loopback only: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_DOMAIN_
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
 import pathlib
-import random
 import subprocess
 import sys
 import tempfile
 import time
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(120, 200)))
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'LOCALHOST'
+from _common import loopback, run_arguments  # noqa: E402
+loopback()
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 SCENARIO = REPO / 'config' / 'scenarios' / 'exp1_dual_lwr_wool.yaml'
@@ -48,10 +45,9 @@ def rss_mb(pid: int) -> float | None:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap = run_arguments(__doc__, keep='run directory to keep (default: a temp dir)')
     ap.add_argument('--minutes', type=float, default=10.0, help='[min] of experiment 1')
     ap.add_argument('--warm-up', type=float, default=60.0, help='[s] before the memory baseline')
-    ap.add_argument('--keep', type=pathlib.Path, default=None, help='run directory to keep (default: a temp dir)')
     args = ap.parse_args()
     seconds = 60.0 * args.minutes
     run_dir = args.keep or pathlib.Path(tempfile.mkdtemp(prefix='vm-soak-')) / 'run'

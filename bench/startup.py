@@ -14,16 +14,14 @@ Loopback only: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_DOMAIN_
 
 from __future__ import annotations
 
-import argparse
-import os
 import pathlib
-import random
 import re
 import subprocess
 import sys
-import tempfile
 
 import numpy as np
+
+from _common import loopback, run_arguments, run_dir
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 SCENARIO = REPO / 'config' / 'scenarios' / 'sim_lwr_pa10_mobile.yaml'
@@ -54,15 +52,10 @@ def run_once(bag: pathlib.Path, seconds: float, sets: list[str]) -> dict:
 
 
 def main() -> int:
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(120, 200)))
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'LOCALHOST'
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--rounds', type=int, default=5, help='runs of each variant, interleaved (default 5)')
-    ap.add_argument('--seconds', type=float, default=12.0, help='[s] per run (default 12)')
-    ap.add_argument('--keep', type=pathlib.Path, default=None, help='directory for the runs (default: a temp dir)')
-    args = ap.parse_args()
-    base = args.keep or pathlib.Path(tempfile.mkdtemp(prefix='vm-startup-'))
-    base.mkdir(parents=True, exist_ok=True)
+    loopback()
+    args = run_arguments(__doc__, rounds=5, seconds=12.0,
+                         keep='directory for the runs (default: a temp dir)').parse_args()
+    base = run_dir(args.keep, 'vm-startup-')
     from vm_control.nodes.controller_setup import DISCOVERY_SETTLE_S
     variants = {f'settle {DISCOVERY_SETTLE_S:g} s (default)': [],
                 'settle 0 s': ['vm_controller.discovery_settle_s:=0.0']}

@@ -16,13 +16,11 @@ Loopback only: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_DOMAIN_
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import pathlib
 import re
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 
@@ -30,6 +28,7 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / 'bench'))
 sys.path.insert(0, str(REPO / 'test'))
 
+from _common import run_arguments, run_dir  # noqa: E402
 from main_job import SCENARIO, Sampler, bag_figures  # noqa: E402  (sets the loopback environment)
 
 _URL = re.compile(r'Foxglove view of \S+ on (ws://[0-9.]+:\d+)')
@@ -86,13 +85,9 @@ def run_variant(name: str, extra: list[str], seconds: float, base: pathlib.Path,
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--seconds', type=float, default=30.0, help='[s] per variant (default 30)')
-    ap.add_argument('--rounds', type=int, default=2, help='runs of each variant, interleaved (default 2)')
-    ap.add_argument('--keep', type=pathlib.Path, default=None, help='directory for the runs (default: a temp dir)')
-    args = ap.parse_args()
-    base = args.keep or pathlib.Path(tempfile.mkdtemp(prefix='vm-viz-cost-'))
-    base.mkdir(parents=True, exist_ok=True)
+    args = run_arguments(__doc__, seconds=30.0, seconds_help='per variant', rounds=2,
+                         keep='directory for the runs (default: a temp dir)').parse_args()
+    base = run_dir(args.keep, 'vm-viz-cost-')
     variants = [('no_view', [], False), ('view_no_viewer', ['--viz', '--viz-port', '0'], False),
                 ('view_watched', ['--viz', '--viz-port', '0'], True)]
     runs: dict[str, list[dict]] = {name: [] for name, _, _ in variants}

@@ -78,8 +78,6 @@ from __future__ import annotations
 
 import math
 import socket
-import struct
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -95,6 +93,7 @@ from vm_msgs_py.realtime import make_thread_realtime
 from vm_fri_mock.fri import (DEFAULT_PORT, FRI_USER_SIZE, JNT_IMP_FLAGS, JNT_POS_FLAGS, LBR_MNJ, MSR_SIZE,
                              CmdDatagram, FriControl, FriQuality, FriState, Intf, MsrDatagram, decode_msr,
                              encode_cmd, next_seq)
+from vm_fri_mock.fri.timestamped_socket import ANCILLARY_SIZE, enable_kernel_stamps, from_peer, kernel_stamp_ns
 
 __all__ = ['CYCLE_TOLERANCE', 'Cycle', 'FriRemote', 'KrlHandshake', 'RemoteConfig', 'RemoteStatus']
 
@@ -113,9 +112,6 @@ MAX_REQUEST_TIMEOUT_S = 30.0      # [s] the Stanford program needs 0.6 s and mor
 MAX_REARM_S = 5.0                 # [s]
 MAX_STIFFNESS = 5000.0            # [Nm/rad] the LWR's joint stiffness range is 0..5000
 MAX_DAMPING = 1.0                 # [1] normalised joint damping, 0..1
-_SO_TIMESTAMPNS = getattr(socket, 'SO_TIMESTAMPNS', 35)   # Linux; the socket module does not name it
-_TIMESPEC = struct.Struct('@qq')                          # struct timespec on 64-bit Linux
-_ANCILLARY_SIZE = socket.CMSG_SPACE(_TIMESPEC.size)
 SCHEME_FLAGS = {10: JNT_POS_FLAGS, 30: JNT_IMP_FLAGS}     # KrlHandshake.scheme_value -> cmd_flags
 
 
@@ -391,11 +387,7 @@ class FriRemote:
             self._sock.close()
             raise
         self._sock.settimeout(config.recv_timeout_s)
-        try:   # kernel receive timestamps (Linux) for an honest answer latency
-            self._sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
-            self._kernel_stamps = sys.platform.startswith('linux')
-        except OSError:
-            self._kernel_stamps = False
+        self._kernel_stamps = enable_kernel_stamps(self._sock)   # (Linux) for an honest answer latency
 
     # ---- lifecycle ----
 
@@ -460,11 +452,11 @@ class FriRemote:
         sock, stop = self._sock, self._stop
         krc_ip, krc_port = self._krc_ip, self.krc_source_port
         stamped = self._kernel_stamps
-        wall_ns, unpack = time.time_ns, _TIMESPEC.unpack
+        wall_ns, stamp_ns, peer = time.time_ns, kernel_stamp_ns, from_peer
         while not stop.is_set():
             try:
                 # longer datagrams arrive truncated to 917 bytes: refused by decode_msr like any wrong length
-                buf, ancillary, _, addr = sock.recvmsg(MSR_SIZE + 1, _ANCILLARY_SIZE)
+                buf, ancillary, _, addr = sock.recvmsg(MSR_SIZE + 1, ANCILLARY_SIZE)
             except TimeoutError:
                 continue
             except OSError as err:
@@ -475,12 +467,8 @@ class FriRemote:
                 time.sleep(0.01)
                 continue
             # arrival time by the kernel, so the latency includes any wait for the CPU or the GIL
-            if stamped and ancillary:
-                sec, nsec = unpack(ancillary[0][2][:_TIMESPEC.size])
-                arrival_ns = sec * 1_000_000_000 + nsec
-            else:
-                arrival_ns = wall_ns()
-            if addr[0] != krc_ip or (krc_port is not None and addr[1] != krc_port):
+            arrival_ns = stamp_ns(ancillary) if stamped and ancillary else wall_ns()
+            if not peer(addr, krc_ip, krc_port):
                 self.foreign += 1
                 self._check_foreign(buf, addr)
                 continue

@@ -9,7 +9,8 @@ decode_* and encode_* check everything a KRC or a remote would trip over (length
 packetSize, NaN/inf, array shapes, integer ranges) and raise a vm_fri_mock.errors.FriCodecError
 subclass; they never return a partial object, and nothing encode_* returns is refused by decode_*.
 MsrWriter (writer.py) is a sender's fast path to encode_msr's bytes: the fields stay in place between
-datagrams and are written, not gathered.
+datagrams and are written, not gathered. timestamped_socket.py: the kernel-stamped receive and the
+source check both ends of the link use (SO_TIMESTAMPNS).
 """
 
 from vm_fri_mock.fri.codec import decode_cmd, decode_msr, encode_cmd, encode_msr

@@ -34,18 +34,21 @@ unknown here (none today besides these) would be refused.
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
+from vm_description.config_reader import Bound, Section
+from vm_description.frames import pose
 from vm_fri_mock.fri import DEFAULT_PORT, LBR_MNJ, FriControl, FriQuality
+from vm_fri_mock.krc.coupling import CouplingConfig, read_coupling
 from vm_fri_mock.krc.errors import KrcConfigError
+from vm_fri_mock.krc.faults import FaultSpec, read_faults
 
 __all__ = ['ARM_DEFAULTS', 'DEFAULT_CYCLE_S', 'TOP_DEFAULTS', 'ArmConfig', 'KrcConfig', 'LimitsConfig',
-           'QualityConfig', 'Reader', 'default_remote_port']
+           'QualityConfig', 'default_remote_port']
 
 DEFAULT_CYCLE_S = 0.002
 # The defaults, in one place: the reader below and the node's parameter declarations use these.
@@ -57,86 +60,20 @@ CYCLE_RANGE_S = (0.001, 0.02)
 CONTROLS = {'jnt_imp': FriControl.JNT_IMP, 'position': FriControl.POSITION}
 KRL_PROGRAMS = ('vm', 'stanford')       # state_machine.py (vm) and krl_stanford.py
 _TOKEN = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
-_MISSING = object()
-
-
-class Reader:
-    """A mapping read key by key under a dotted ``path``; ``done()`` refuses keys nobody asked for."""
-
-    def __init__(self, data: Any, path: str) -> None:
-        if not isinstance(data, dict):
-            raise KrcConfigError(path or 'config', _short(data), 'expected a mapping')
-        self.data, self.path, self._seen = data, path, set()
-
-    def name(self, key: str) -> str:
-        return f'{self.path}.{key}' if self.path else key
-
-    def error(self, key: str, value: object, reason: str) -> KrcConfigError:
-        return KrcConfigError(self.name(key), _short(value), reason)
-
-    def raw(self, key: str, default: Any = _MISSING) -> Any:
-        self._seen.add(key)
-        if key in self.data and self.data[key] is not None:
-            return self.data[key]
-        if default is _MISSING:
-            raise self.error(key, None, 'missing')
-        return default
-
-    def number(self, key: str, default: Any = _MISSING, lo: float = -math.inf, hi: float = math.inf) -> float:
-        value = self.raw(key, default)
-        if not _is_number(value) or not lo <= float(value) <= hi:
-            raise self.error(key, value, f'expected a number in [{lo:g}, {hi:g}]')
-        return float(value)
-
-    def integer(self, key: str, default: Any = _MISSING, lo: int = -2**63, hi: int = 2**63 - 1) -> int:
-        value = self.raw(key, default)
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
-            raise self.error(key, value, f'expected an integer in [{lo}, {hi}]')
-        return int(value)
-
-    def string(self, key: str, default: Any = _MISSING, choices: Iterable[str] | None = None) -> str:
-        value = self.raw(key, default)
-        choices = tuple(choices) if choices is not None else None
-        if not isinstance(value, str) or (choices is not None and value not in choices):
-            raise self.error(key, value, f'expected one of {list(choices)}' if choices else 'expected a string')
-        return value
-
-    def vector(self, key: str, n: int, default: Any = _MISSING, lo: float = -math.inf, hi: float = math.inf,
-               scalar: bool = False) -> np.ndarray:
-        """``n`` finite numbers in [lo, hi] as float64; a single number is broadcast when ``scalar``."""
-        value = self.raw(key, default)
-        if scalar and _is_number(value):
-            value = [value] * n
-        if (not isinstance(value, (list, tuple, np.ndarray)) or len(value) != n
-                or not all(_is_number(v) for v in value)):
-            raise self.error(key, value, f'expected {n} numbers' + (' or one number' if scalar else ''))
-        out = np.array(value, dtype=np.float64)
-        if not np.all((out >= lo) & (out <= hi)):
-            raise self.error(key, value, f'expected numbers in [{lo:g}, {hi:g}]')
-        return out
-
-    def section(self, key: str, default: Any = _MISSING) -> 'Reader':
-        return Reader(self.raw(key, default), self.name(key))
-
-    def done(self) -> None:
-        unknown = sorted(set(map(str, self.data)) - self._seen)
-        if unknown:
-            raise self.error(unknown[0], self.data[unknown[0]], f'unknown key (known here: {sorted(self._seen)})')
+# the bounds of what the reader accepts, as its messages name them
+_CYCLE = Bound(*CYCLE_RANGE_S, 's')
+_DELAY = Bound(0.0, 3600.0, 's')
+_SEED = Bound(0, 2**32 - 1, '-')
+_PRIORITY = Bound(0, 99, '-')
+_LOCAL_PORT, _REMOTE_PORT = Bound(0, 65535, '-'), Bound(1, 65535, '-')
+_STIFFNESS, _DAMPING = Bound(0.0, 5000.0, 'Nm/rad'), Bound(0.0, 1.0, '1')
+_ARMATURE, _INERTIA = Bound(0.0, 100.0, 'kg m^2'), Bound(1e-6, 100.0, 'kg m^2')
+_WINDOW, _RATE = Bound(10, 10000, 'cycles'), Bound(0.0, 1.0, '1')
 
 
 def default_remote_port(index: int) -> int:
     """The remote port of arm ``index`` (0-based) by default: 49938, 49939, ..."""
     return DEFAULT_PORT + index
-
-
-def _is_number(value: object) -> bool:
-    return (isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-            and math.isfinite(float(value)))
-
-
-def _short(value: object) -> object:
-    text = repr(value)
-    return value if len(text) <= 80 else text[:77] + '...'
 
 
 @dataclass(frozen=True)
@@ -189,10 +126,10 @@ class KrcConfig:
     cycle_s: float = DEFAULT_CYCLE_S
     open_delay_s: float = 0.05
     seed: int = 0
-    coupling: Any = None            # coupling.CouplingConfig or None
+    coupling: CouplingConfig | None = None
     quality: QualityConfig = QualityConfig()
     limits: LimitsConfig = LimitsConfig()
-    faults: tuple = ()              # faults.FaultSpec, ...
+    faults: tuple[FaultSpec, ...] = ()
     realtime_priority: int = 0      # SCHED_FIFO priority of the mock's thread, 1..99; 0: normal scheduling
 
     @property
@@ -206,50 +143,54 @@ class KrcConfig:
         Raises:
             KrcConfigError naming the first offending key.
         """
-        from vm_fri_mock.krc.coupling import read_coupling   # these modules import this one
-        from vm_fri_mock.krc.faults import read_faults
-        top = Reader(data, '')
-        cycle_s = top.number('cycle_s', TOP_DEFAULTS['cycle_s'], *CYCLE_RANGE_S)
-        open_delay_s = top.number('open_delay_s', TOP_DEFAULTS['open_delay_s'], 0.0, 3600.0)
-        seed = top.integer('seed', TOP_DEFAULTS['seed'], 0, 2**32 - 1)
-        realtime_priority = top.integer('realtime_priority', TOP_DEFAULTS['realtime_priority'], 0, 99)
-        arms_in = top.raw('arms')
-        if not isinstance(arms_in, dict) or not arms_in:
-            raise top.error('arms', arms_in, 'expected a mapping of arm name -> arm settings (at least one)')
-        arms = tuple(_read_arm(Reader(arms_in[name], f'arms.{name}'), name, i) for i, name in enumerate(arms_in))
+        top = Section(data, '', error=KrcConfigError)
+        cycle_s = top.number('cycle_s', _CYCLE, TOP_DEFAULTS['cycle_s'])
+        open_delay_s = top.number('open_delay_s', _DELAY, TOP_DEFAULTS['open_delay_s'])
+        seed = top.integer('seed', _SEED, TOP_DEFAULTS['seed'])
+        realtime_priority = top.integer('realtime_priority', _PRIORITY, TOP_DEFAULTS['realtime_priority'])
+        arms_in = top.get('arms', dict)
+        if not arms_in:
+            raise top.error('arms', 'expected a mapping of arm name -> arm settings (at least one), got {}', arms_in)
+        arms = tuple(_read_arm(arms_in[name], name, i) for i, name in enumerate(arms_in))
         _check_distinct(arms)
-        quality = _read_quality(top.section('quality', {}))
-        limits = _read_limits(top.section('limits', {}))
-        coupling = read_coupling(top.raw('coupling', None), 'coupling', arms)
-        faults = read_faults(top.raw('faults', []), 'faults', tuple(a.name for a in arms))
+        quality = _read_quality(top.section_or_empty('quality'))
+        limits = _read_limits(top.section_or_empty('limits'))
+        coupling = read_coupling(top.get('coupling', dict) if top.given('coupling') else None, 'coupling', arms)
+        faults = read_faults(top.get('faults', (list, dict)) if top.given('faults') else [], 'faults',
+                             tuple(a.name for a in arms))
         top.done()
         return cls(arms, cycle_s, open_delay_s, seed, coupling, quality, limits, faults, realtime_priority)
 
 
-def _read_arm(r: Reader, name: str, index: int) -> ArmConfig:
-    from vm_description.frames import pose
+def _read_arm(data: Any, name: str, index: int) -> ArmConfig:
     if not isinstance(name, str) or not _TOKEN.match(name):
-        raise KrcConfigError(f'arms.{name}', name, 'arm names are ROS name tokens ([A-Za-z][A-Za-z0-9_]*)')
+        raise KrcConfigError(f'arms.{name}', name, f'arm names are ROS name tokens ([A-Za-z][A-Za-z0-9_]*), '
+                             f'got {name!r}')
+    r = Section(data, f'arms.{name}', error=KrcConfigError)
     d = ARM_DEFAULTS
-    base = r.section('base', {})
-    T_world_base = pose(base.vector('xyz', 3, d['base.xyz']), base.vector('rpy', 3, d['base.rpy']))
+    base = r.section_or_empty('base')
+    T_world_base = pose(base.vector('xyz', 3, np.array(d['base.xyz'])), base.vector('rpy', 3, np.array(d['base.rpy'])))
     base.done()
-    inertia = r.raw('inertia', None)
     cfg = ArmConfig(
-        name=name, index=index, robot=r.string('robot', d['robot']), namespace=r.string('namespace', name),
-        T_world_base=T_world_base, q_init=r.vector('q_init', LBR_MNJ, d['q_init']),
-        local_host=r.string('local_host', d['local_host']),
-        local_port=r.integer('local_port', d['local_port'], 0, 65535),
-        remote_host=r.string('remote_host', d['remote_host']),
-        remote_port=r.integer('remote_port', default_remote_port(index), 1, 65535),
-        control=CONTROLS[r.string('control', d['control'], CONTROLS)],
-        mon_stiffness=r.vector('mon_stiffness', LBR_MNJ, d['mon_stiffness'], 0.0, 5000.0, scalar=True),
-        mon_damping=r.vector('mon_damping', LBR_MNJ, d['mon_damping'], 0.0, 1.0, scalar=True),
-        armature=r.vector('armature', LBR_MNJ, d['armature'], 0.0, 100.0, scalar=True),
-        inertia=None if inertia is None else r.vector('inertia', LBR_MNJ, None, 1e-6, 100.0),
-        krl_program=r.string('krl_program', d['krl_program'], KRL_PROGRAMS))
+        name=name, index=index, robot=r.get('robot', str, d['robot']), namespace=r.get('namespace', str, name),
+        T_world_base=T_world_base, q_init=r.vector('q_init', LBR_MNJ, np.array(d['q_init'])),
+        local_host=r.get('local_host', str, d['local_host']),
+        local_port=r.integer('local_port', _LOCAL_PORT, d['local_port']),
+        remote_host=r.get('remote_host', str, d['remote_host']),
+        remote_port=r.integer('remote_port', _REMOTE_PORT, default_remote_port(index)),
+        control=CONTROLS[r.choice('control', CONTROLS, d['control'])],
+        mon_stiffness=_joints_vector(r, 'mon_stiffness', _STIFFNESS),
+        mon_damping=_joints_vector(r, 'mon_damping', _DAMPING),
+        armature=_joints_vector(r, 'armature', _ARMATURE),
+        inertia=r.vector('inertia', LBR_MNJ, bound=_INERTIA) if r.given('inertia') else None,
+        krl_program=r.choice('krl_program', KRL_PROGRAMS, d['krl_program']))
     r.done()
     return cfg
+
+
+def _joints_vector(r: Section, key: str, bound: Bound) -> np.ndarray:
+    """One value per joint, or one for all of them (the default: ARM_DEFAULTS[key] for all)."""
+    return r.vector(key, LBR_MNJ, np.full(LBR_MNJ, ARM_DEFAULTS[key]), bound, scalar=True)
 
 
 def _check_distinct(arms: tuple[ArmConfig, ...]) -> None:
@@ -257,26 +198,27 @@ def _check_distinct(arms: tuple[ArmConfig, ...]) -> None:
     for arm in arms:
         key = (arm.local_host, arm.local_port)
         if arm.local_port and key in seen:
-            raise KrcConfigError(f'arms.{arm.name}.local_port', arm.local_port, f'already used by {seen[key]}')
+            raise KrcConfigError(f'arms.{arm.name}.local_port', arm.local_port,
+                                 f'expected a port no other arm binds, got {arm.local_port} (used by {seen[key]})')
         seen[key] = arm.name
 
 
-def _read_quality(r: Reader) -> QualityConfig:
+def _read_quality(r: Section) -> QualityConfig:
     names = [q.name for q in FriQuality]
-    window = r.integer('window', 100, 10, 10000)
-    ok = r.number('ok_miss_rate', 0.02, 0.0, 1.0)
-    bad = r.number('bad_miss_rate', 0.10, 0.0, 1.0)
+    window = r.integer('window', _WINDOW, 100)
+    ok = r.number('ok_miss_rate', _RATE, 0.02)
+    bad = r.number('bad_miss_rate', _RATE, 0.10)
     if bad < ok:
-        raise r.error('bad_miss_rate', bad, f'expected >= ok_miss_rate ({ok})')
-    min_for_cmd = FriQuality[r.string('min_for_cmd', 'OK', names[1:])]
+        raise r.error('bad_miss_rate', f'expected >= ok_miss_rate ({ok:g}), got {bad:g}', bad)
+    min_for_cmd = FriQuality[r.choice('min_for_cmd', names[1:], 'OK')]
     r.done()
     return QualityConfig(window, ok, bad, min_for_cmd)
 
 
-def _read_limits(r: Reader) -> LimitsConfig:
-    out = LimitsConfig(stiffness_max=r.number('stiffness_max', 5000.0, 0.0, 1e6),
-                       damping_max=r.number('damping_max', 1.0, 0.0, 1.0),
-                       mirror_tol_rad=r.number('mirror_tol_rad', 1e-4, 0.0, 1.0),
-                       jump_tol_rad=r.number('jump_tol_rad', 1e-5, 0.0, 1.0))
+def _read_limits(r: Section) -> LimitsConfig:
+    out = LimitsConfig(stiffness_max=r.number('stiffness_max', Bound(0.0, 1e6, 'Nm/rad'), 5000.0),
+                       damping_max=r.number('damping_max', _DAMPING, 1.0),
+                       mirror_tol_rad=r.number('mirror_tol_rad', Bound(0.0, 1.0, 'rad'), 1e-4),
+                       jump_tol_rad=r.number('jump_tol_rad', Bound(0.0, 1.0, 'rad'), 1e-5))
     r.done()
     return out

@@ -33,12 +33,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from vm_fri_mock.krc.config import Reader
+from vm_description.config_reader import Bound, Section
 from vm_fri_mock.krc.errors import KrcConfigError
 
 __all__ = ['COUPLING_DEFAULTS', 'MODES', 'CouplingConfig', 'ObjectCoupling', 'read_coupling']
@@ -62,33 +62,36 @@ class CouplingConfig:
     substeps: int = 1
 
 
-def read_coupling(data: Any, path: str, arms: tuple) -> CouplingConfig | None:
-    """The checked coupling section, or None (absent or mode none). Raises: KrcConfigError."""
+def read_coupling(data: Any, path: str, arms: Sequence[Any]) -> CouplingConfig | None:
+    """The checked coupling section, or None (absent or mode none). ``arms``: the arms' configs (``.name``).
+
+    Raises: KrcConfigError.
+    """
     if data is None:
         return None
-    r = Reader(data, path)
-    mode = r.string('mode', 'spring', MODES)
+    r = Section(data, path, error=KrcConfigError)
+    mode = r.choice('mode', MODES, 'spring')
     if mode == 'none':
         return None
     names = [a.name for a in arms]
-    pair = r.raw('arms', names[:2])
-    if (not isinstance(pair, (list, tuple)) or len(pair) != 2 or len(set(pair)) != 2
-            or not all(p in names for p in pair)):
-        raise r.error('arms', pair, f'expected two different arms of {names}')
-    rest = r.raw('rest_length_m', None)
+    pair = r.get('arms', list, names[:2])
+    if len(pair) != 2 or len(set(map(repr, pair))) != 2 or not all(p in names for p in pair):
+        raise r.error('arms', f'expected two different arms of {names}, got {pair!r}', pair)
     d = COUPLING_DEFAULTS
     cfg = CouplingConfig(
         arms=(pair[0], pair[1]), mode=mode,
-        stiffness_n_m=r.number('stiffness_n_m', d['stiffness_n_m'], 0.0, 1e6),
-        damping_n_s_m=r.number('damping_n_s_m', d['damping_n_s_m'], 0.0, 1e5),
-        rot_stiffness_nm_rad=r.number('rot_stiffness_nm_rad', d['rot_stiffness_nm_rad'], 0.0, 1e5),
-        rot_damping_nm_s_rad=r.number('rot_damping_nm_s_rad', d['rot_damping_nm_s_rad'], 0.0, 1e4),
-        rest_length_m=None if rest is None else r.number('rest_length_m', None, 0.0, 10.0),
-        substeps=r.integer('substeps', d['substeps'], 1, 64))
+        stiffness_n_m=r.number('stiffness_n_m', Bound(0.0, 1e6, 'N/m'), d['stiffness_n_m']),
+        damping_n_s_m=r.number('damping_n_s_m', Bound(0.0, 1e5, 'N s/m'), d['damping_n_s_m']),
+        rot_stiffness_nm_rad=r.number('rot_stiffness_nm_rad', Bound(0.0, 1e5, 'Nm/rad'), d['rot_stiffness_nm_rad']),
+        rot_damping_nm_s_rad=r.number('rot_damping_nm_s_rad', Bound(0.0, 1e4, 'Nm s/rad'), d['rot_damping_nm_s_rad']),
+        rest_length_m=r.number('rest_length_m', Bound(0.0, 10.0, 'm')) if r.given('rest_length_m') else None,
+        substeps=r.integer('substeps', Bound(1, 64, '-'), d['substeps']))
     r.done()
     if mode == 'compression' and (cfg.rot_stiffness_nm_rad or cfg.rot_damping_nm_s_rad):
         raise KrcConfigError(f'{path}.rot_stiffness_nm_rad', cfg.rot_stiffness_nm_rad,
-                             'the compression coupling has no rotational part')
+                             f'the compression coupling has no rotational part: expected 0, got '
+                             f'rot_stiffness_nm_rad {cfg.rot_stiffness_nm_rad:g}, rot_damping_nm_s_rad '
+                             f'{cfg.rot_damping_nm_s_rad:g}')
     return cfg
 
 

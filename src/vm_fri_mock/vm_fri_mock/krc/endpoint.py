@@ -21,7 +21,6 @@ arrays; then it is encoded in one pass (the bytes encode_msr would give for the 
 from __future__ import annotations
 
 import socket
-import struct
 import time
 from typing import Callable
 
@@ -30,6 +29,7 @@ import numpy as np
 from vm_description.robots import load_arm
 from vm_fri_mock.errors import FriCodecError
 from vm_fri_mock.fri import LBR_MNJ, CmdDatagram, FriState, MsrWriter, decode_cmd, next_seq
+from vm_fri_mock.fri.timestamped_socket import ANCILLARY_SIZE, enable_kernel_stamps, from_peer, kernel_stamp_ns
 from vm_fri_mock.krc.arm_sim import ArmSim
 from vm_fri_mock.krc.config import ArmConfig, KrcConfig
 from vm_fri_mock.krc.errors import KrcConfigError
@@ -44,9 +44,6 @@ __all__ = ['ArmEndpoint']
 _POWER_ALL = 0x7F          # robot.power: one bit per drive
 _TEMPERATURE_C = 30.0      # robot.temperature [degC]
 _RCVBUF = 1 << 20          # [bytes] asked for; the kernel caps it at net.core.rmem_max
-_SO_TIMESTAMPNS = getattr(socket, 'SO_TIMESTAMPNS', 35)   # Linux; the socket module does not name it
-_TIMESPEC = struct.Struct('@qq')                          # struct timespec on 64-bit Linux
-_ANCILLARY_SIZE = socket.CMSG_SPACE(_TIMESPEC.size)
 # Members read every cycle, as module names: an enum member looked up on its class costs ~0.2 us (3.11).
 _OFF, _ON_TIME, _LATE, _DUPLICATE = FriState.OFF, Answer.ON_TIME, Answer.LATE, Answer.DUPLICATE
 
@@ -60,12 +57,15 @@ class ArmEndpoint:
         self.stats = ArmStats()
         self.model = load_arm(arm.robot)
         if self.model.nq != LBR_MNJ:
-            raise KrcConfigError(f'arms.{arm.name}.robot', arm.robot, f'FRI arms have {LBR_MNJ} joints, '
-                                 f'this model {self.model.nq}')
+            raise KrcConfigError(f'arms.{arm.name}.robot', arm.robot, f'expected an arm of {LBR_MNJ} joints (FRI), '
+                                 f'got {arm.robot!r} of {self.model.nq}')
         outside = np.flatnonzero((arm.q_init < self.model.q_lower) | (arm.q_init > self.model.q_upper))
         if outside.size:
+            j = int(outside[0])
             raise KrcConfigError(f'arms.{arm.name}.q_init', arm.q_init.tolist(),
-                                 f'joint {int(outside[0])} outside the limits of {arm.robot}')
+                                 f'joint {j} outside the limits of {arm.robot}: expected {self.model.q_lower[j]:g} '
+                                 f'to {self.model.q_upper[j]:g} [rad], got {arm.q_init[j]:g}',
+                                 where=f'arms.{arm.name}.q_init[{j}]')
         self.sim = ArmSim(self.model, arm.q_init, arm.armature, arm.inertia)
         program = StanfordKrl if arm.krl_program == 'stanford' else KrcStateMachine
         self.sm = program(arm, self.model.q_lower, self.model.q_upper, self.model.dq_max,
@@ -80,11 +80,7 @@ class ArmEndpoint:
         except OSError:
             self.sock.close()
             raise
-        try:   # kernel receive stamps: an answer's arrival time whenever the socket is read
-            self.sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
-            self._kernel_stamps = hasattr(self.sock, 'recvmsg_into')
-        except OSError:
-            self._kernel_stamps = False
+        self._kernel_stamps = enable_kernel_stamps(self.sock)   # an answer's arrival whenever the socket is read
         self.seq = 0                           # send_seq_count of the last measurement
         self.remote_seq = 0                    # send_seq_count of the last valid command (msr refl)
         self.pending: CmdDatagram | None = None
@@ -116,7 +112,7 @@ class ArmEndpoint:
         while True:
             try:
                 if self._kernel_stamps:
-                    size, ancillary, _, addr = self.sock.recvmsg_into([self._buf], _ANCILLARY_SIZE)
+                    size, ancillary, _, addr = self.sock.recvmsg_into([self._buf], ANCILLARY_SIZE)
                 else:
                     (size, addr), ancillary = self.sock.recvfrom_into(self._buf), ()
             except (BlockingIOError, InterruptedError):
@@ -125,17 +121,13 @@ class ArmEndpoint:
                 self.stats.rx_errors += 1
                 return n
             n += 1
-            if ancillary:
-                sec, nsec = _TIMESPEC.unpack(ancillary[0][2][:_TIMESPEC.size])
-                t_ns = sec * 1_000_000_000 + nsec - realtime_minus_monotonic
-            else:
-                t_ns = now_ns()
+            t_ns = kernel_stamp_ns(ancillary) - realtime_minus_monotonic if ancillary else now_ns()
             self.on_datagram(bytes(memoryview(self._buf)[:size]), addr, t_ns, drop)
 
     def on_datagram(self, data: bytes, addr: tuple, t_ns: int, drop: Callable[[], bool] = lambda: False) -> None:
         """Handle one received datagram (counted in exactly one of rx_ok / rx_malformed / rx_wrong_source)."""
         st = self.stats
-        if addr[:2] != self.remote:
+        if not from_peer(addr, *self.remote):
             st.rx_wrong_source += 1
             return
         try:

@@ -35,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from vm_description.config_reader import Bound, Section
 from vm_fri_mock.fri import LBR_MNJ, MSR_SIZE
-from vm_fri_mock.krc.config import Reader
 from vm_fri_mock.krc.errors import KrcConfigError
 
 __all__ = ['FAULT_TYPES', 'FaultInjector', 'FaultSpec', 'read_faults']
@@ -60,62 +60,70 @@ class FaultSpec:
         return t_s >= self.start_s and (self.duration_s is None or t_s < self.start_s + self.duration_s)
 
 
+_TIME = Bound(0.0, 1e6, 's')
+_PROBABILITY = Bound(0.0, 1.0, '1')
+_DELAY = Bound(0.0, 10.0, 's')
+
+
 def read_faults(data: Any, path: str, arm_names: tuple[str, ...]) -> tuple[FaultSpec, ...]:
     """The checked fault list. Raises: KrcConfigError naming the entry and key."""
     if isinstance(data, dict):
-        r = Reader(data, path)
-        data = r.raw('faults', [])
+        r = Section(data, path, error=KrcConfigError)
+        data = r.get('faults', list) if r.given('faults') else []
         r.done()
         path = f'{path}.faults'
     if not isinstance(data, (list, tuple)):
-        raise KrcConfigError(path, data, 'expected a list of fault entries')
-    return tuple(_read_fault(Reader(entry, f'{path}[{i}]'), arm_names) for i, entry in enumerate(data))
+        raise KrcConfigError(path, data, f'expected a list of fault entries, got {type(data).__name__} {data!r:.80}')
+    return tuple(_read_fault(Section(entry, f'{path}[{i}]', error=KrcConfigError), arm_names)
+                 for i, entry in enumerate(data))
 
 
-def _read_fault(r: Reader, arm_names: tuple[str, ...]) -> FaultSpec:
-    kind = r.string('type', None, FAULT_TYPES)
-    arm = r.raw('arm', None)
+def _read_fault(r: Section, arm_names: tuple[str, ...]) -> FaultSpec:
+    kind = r.choice('type', FAULT_TYPES)
+    arm = r.get('arm', str) if r.given('arm') else None
     if arm is not None and arm not in arm_names:
-        raise r.error('arm', arm, f'expected one of {list(arm_names)} (or no arm: every arm)')
-    start = r.number('start_s', 0.0, 0.0, 1e6)
-    duration = r.raw('duration_s', None)
-    duration = None if duration is None else r.number('duration_s', None, 0.0, 1e6)
+        raise r.error('arm', f'expected one of {list(arm_names)} (or no arm: every arm), got {arm!r}', arm)
+    start = r.number('start_s', _TIME, 0.0)
+    duration = r.number('duration_s', _TIME) if r.given('duration_s') else None
     v: dict[str, Any] = {}
     if kind in ('torque_pulse', 'velocity_perturbation'):
         joints = _joints(r)
         v['joints'] = np.array(joints)
         if kind == 'torque_pulse':
-            v['torque_nm'] = r.vector('torque_nm', len(joints), None, -1e4, 1e4, scalar=True)
+            v['torque_nm'] = r.vector('torque_nm', len(joints), bound=Bound(-1e4, 1e4, 'Nm'), scalar=True)
         else:
-            v['amplitude_rad_s'] = r.vector('amplitude_rad_s', len(joints), None, -10.0, 10.0, scalar=True)
-            v['frequency_hz'] = r.number('frequency_hz', 0.0, 0.0, 1e3)
-            v['phase_rad'] = r.number('phase_rad', 0.0, -1e3, 1e3)
+            v['amplitude_rad_s'] = r.vector('amplitude_rad_s', len(joints), bound=Bound(-10.0, 10.0, 'rad/s'),
+                                            scalar=True)
+            v['frequency_hz'] = r.number('frequency_hz', Bound(0.0, 1e3, 'Hz'), 0.0)
+            v['phase_rad'] = r.number('phase_rad', Bound(-1e3, 1e3, 'rad'), 0.0)
     elif kind == 'force_pulse':
-        v['wrench_world'] = np.concatenate((r.vector('force_n', 3, None, -1e5, 1e5),
-                                            r.vector('moment_nm', 3, [0.0] * 3, -1e4, 1e4)))
+        v['wrench_world'] = np.concatenate((r.vector('force_n', 3, bound=Bound(-1e5, 1e5, 'N')),
+                                            r.vector('moment_nm', 3, np.zeros(3), Bound(-1e4, 1e4, 'Nm'))))
     elif kind == 'delay':
-        v['seconds'] = r.number('seconds', None, 0.0, 10.0)
-        v['jitter_s'] = r.number('jitter_s', 0.0, 0.0, 10.0)
+        v['seconds'] = r.number('seconds', _DELAY)
+        v['jitter_s'] = r.number('jitter_s', _DELAY, 0.0)
     else:
-        v['probability'] = r.number('probability', None, 0.0, 1.0)
+        v['probability'] = r.number('probability', _PROBABILITY)
         if kind == 'packet_loss':
-            v['direction'] = r.string('direction', 'msr', ('msr', 'cmd', 'both'))
+            v['direction'] = r.choice('direction', ('msr', 'cmd', 'both'), 'msr')
         if kind == 'corrupt':
-            v['mode'] = r.string('mode', 'detectable', ('detectable', 'bitflip'))
+            v['mode'] = r.choice('mode', ('detectable', 'bitflip'), 'detectable')
     r.done()
     return FaultSpec(kind, arm, start, duration, v)
 
 
-def _joints(r: Reader) -> list[int]:
-    one, many = r.raw('joint', None), r.raw('joints', None)
-    if (one is None) == (many is None):
-        raise r.error('joints', many, 'give exactly one of joint (an index) or joints (a list of indices)')
-    if one is not None:
-        return [r.integer('joint', None, 0, LBR_MNJ - 1)]
-    if (not isinstance(many, (list, tuple)) or not many or len(set(many)) != len(many)
-            or not all(isinstance(j, int) and not isinstance(j, bool) and 0 <= j < LBR_MNJ for j in many)):
-        raise r.error('joints', many, f'expected distinct joint indices 0..{LBR_MNJ - 1}')
-    return list(many)
+def _joints(r: Section) -> list[int]:
+    one, many = r.given('joint'), r.given('joints')
+    if one == many:
+        raise r.error('joints', 'give exactly one of joint (an index) or joints (a list of indices), got '
+                                f'{"both" if one else "neither"}')
+    if one:
+        return [r.integer('joint', Bound(0, LBR_MNJ - 1, '-'))]
+    joints = r.get('joints', list)
+    if (not joints or len(set(map(repr, joints))) != len(joints)
+            or not all(isinstance(j, int) and not isinstance(j, bool) and 0 <= j < LBR_MNJ for j in joints)):
+        raise r.error('joints', f'expected distinct joint indices 0..{LBR_MNJ - 1}, got {joints!r}', joints)
+    return list(joints)
 
 
 class FaultInjector:
