@@ -164,7 +164,7 @@ def test_sigint_finishes_the_bag(recorded):
     assert sorted(p.name for p in out.iterdir()) == ['metadata.yaml', 'run_0.mcap']
     assert '[vm-record]' in rec.stdout and 'messages on' in rec.stdout
     assert '(finished)' in rec.stdout
-    assert rec.stderr.count('cannot subscribe to /tf:') == 1  # said once, recording went on
+    assert rec.stderr.count('/tf not recorded:') == 1 and '[WARN]' not in rec.stderr   # said once, as news: nothing publishes it
     reader = BagReader(out)
     assert reader.issues == [] and list(reader.iter_messages()) and reader.issues == []
     with open(out / 'run_0.mcap', 'rb') as f:

@@ -42,8 +42,9 @@ from vm_control.view.scene_messages import ENTITIES_TOPIC, ERRORS_TOPIC, TRANSFO
 pytestmark = pytest.mark.slow
 
 SCENARIO = SCENARIOS['sim_lwr_pa10_mobile']
-DURATION_S = 16.0
-MISBEHAVE_AFTER_S = 7.0    # [s] after the view is up: the arms have moved for ~2 s (discovery_settle_s after the controller)
+DURATION_S = 20.0
+MISBEHAVE_AFTER_S = 2.0    # [s] after the controller's arms first move (its 'commands fade in' line): past the fade-in
+MOVING = 'commands fade in'
 MIN_RATE_HZ = 20.0
 FK_TOL_M = 1e-3
 _URL = re.compile(r'Foxglove view of \S+ on (ws://[0-9.]+:\d+)')
@@ -56,6 +57,7 @@ class Launch:
         self.popen = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
         self.url_found = threading.Event()
+        self.moving = threading.Event()      # the controller said the arms move
         self.url = ''
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -67,6 +69,8 @@ class Launch:
             if match and not self.url:
                 self.url = match.group(1)
                 self.url_found.set()
+            if MOVING in line:
+                self.moving.set()
 
     def wait(self, timeout_s: float) -> int:
         code = self.popen.wait(timeout=timeout_s)
@@ -78,15 +82,20 @@ class Launch:
         return '\n'.join(self.lines)
 
 
-async def watch_the_run(url: str) -> dict[str, ViewerLog]:
+async def watch_the_run(url: str, moving: threading.Event) -> dict[str, ViewerLog]:
     """The five viewers over the run; their logs by role. The misbehaving ones start MISBEHAVE_AFTER_S
-    after the view is up, once the arms move (start-up has its own transients, with or without a view)."""
+    after the arms first move (start-up has its own transients, with or without a view)."""
+
+    async def after_start(extra_s: float = 0.0) -> None:
+        assert await asyncio.to_thread(moving.wait, 90.0), 'the controller never said the arms move'
+        await asyncio.sleep(MISBEHAVE_AFTER_S + extra_s)
+
     logs = {role: ViewerLog() for role in ('main', 'late', 'abrupt', 'stalled')}
     topics = [TRANSFORMS_TOPIC, ENTITIES_TOPIC, ERRORS_TOPIC]
     marks: dict[str, float] = {}
 
     async def misbehave() -> None:
-        await asyncio.sleep(MISBEHAVE_AFTER_S)
+        await after_start()
         marks['garbage'], marks['garbage_wall_ns'] = time.monotonic(), time.time_ns()
         await send_garbage(url)
         await asyncio.to_thread(raw_tcp_garbage, url)
@@ -94,7 +103,7 @@ async def watch_the_run(url: str) -> dict[str, ViewerLog]:
         marks['aborted'] = time.monotonic()
 
     async def stall() -> None:
-        await asyncio.sleep(MISBEHAVE_AFTER_S)
+        await after_start()
         # max_queue 1: the client stops reading its socket; the server's queue for it fills and drops
         async with websockets.connect(url, subprotocols=[SUBPROTOCOL], max_queue=1, max_size=None) as ws:
             await ws.recv()
@@ -103,7 +112,7 @@ async def watch_the_run(url: str) -> dict[str, ViewerLog]:
         logs['stalled'].server_info = {'stalled_for_s': 6.0}
 
     async def late() -> None:
-        await asyncio.sleep(MISBEHAVE_AFTER_S + 3.0)
+        await after_start(3.0)
         await view(url, topics, logs['late'], seconds=4.0)
 
     await asyncio.gather(view(url, topics, logs['main'], seconds=DURATION_S + 20.0),
@@ -122,7 +131,7 @@ def run(tmp_path_factory, ros_domain_id):
                      '--viz', '--viz-port', '0', *cli_sets(port_sets(p1, p2))])
     try:
         assert launch.url_found.wait(60.0), f'vm-viz did not say where it serves:\n{launch.output[-5000:]}'
-        logs = asyncio.run(watch_the_run(launch.url))
+        logs = asyncio.run(watch_the_run(launch.url, launch.moving))
         code = launch.wait(DURATION_S + LAUNCH_TIMEOUT_MARGIN_S)
     finally:
         if launch.popen.poll() is None:

@@ -152,13 +152,16 @@ class BaseMockNode(Node):
         problem = check.check()
         if problem != self._producer_problems[check.topic]:
             self._producer_problems[check.topic] = problem
-            if problem:
+            if problem and check.foreign:
                 self.get_logger().error(f'{problem}: the base holds (refused so far: {check.refused + 1})')
+            elif problem:                # no producer named yet (start-up), or it is gone (a normal end)
+                self.get_logger().info(f'{problem}: the base holds')
             else:
                 self.get_logger().info(f'{check.topic}: served by {check.latched[0]} alone')
         if not problem:
             return True
-        check.refuse()
+        if check.foreign:
+            check.refuse()
         self.base.enable(False, self._now_s()[1])
         return False
 

@@ -135,7 +135,6 @@ class FriBridgeNode(Node):
         self._checked(check_within_robot, *limits[:3], robot)
         guard = self._checked(CommandGuard, *limits)
         policy = self._checked(CompliancePolicy, stiffness, n=LBR_MNJ, **compliance[1]) if compliance[0] else None
-        self.msgs = _Messages(self)
         self._source_said = False
         self._faults_said = 0                 # source fault episodes logged
         self._fault_open = False              # a source fault logged and not yet over
@@ -150,13 +149,16 @@ class FriBridgeNode(Node):
         self._last_status: RemoteStatus | None = None
         try:
             self.remote = self._checked(RemoteProcess, self._checked(RemoteConfig, **config), guard, policy,
-                                        on_record=self.msgs.publish_cycle, on_status=self._publish_status,
+                                        on_record=self._publish_cycle, on_status=self._publish_status,
                                         poll_commands=self._take_commands, on_exit=self._on_fri_process_exit,
                                         status_rate_hz=status_rate_hz)
         except OSError as err:
             self.commands.destroy()
             raise InvalidParameterValueException('port', config['port'],
                                                  f'cannot bind {config["bind_host"]}:{config["port"]}: {err}') from None
+        # the publishers only once the port is bound: a bridge that cannot bind (a second launch) is
+        # never, not even for a moment, a second producer of another cell's joint states
+        self.msgs = _Messages(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.remote.start()
         if self.remote.realtime_error:
@@ -164,6 +166,9 @@ class FriBridgeNode(Node):
         self.get_logger().info(
             f'FRI remote of {self.arm} on {config["bind_host"]}:{self.remote.port}, KRC {config["krc_host"]}; '
             f'auto_command {config["auto_command"]}, compliance {"on" if policy else "off"}')
+
+    def _publish_cycle(self, cycle: CycleRecord) -> None:   # fri-link thread, from remote.start() on
+        self.msgs.publish_cycle(cycle)
 
     def _param(self, name: str, default: object, descriptor: ParameterDescriptor | None = None) -> object:
         if descriptor is _NUMBERS:          # 1 or 7 numbers, checked by the caller

@@ -183,7 +183,9 @@ class ControlLoop:
         problem = arm.check.stamp_problem(stamp_s, clock_s)
         if problem:                                  # no news about the arm now: not fresh
             self.stale_states += 1
-            self.log('error', f'{key}: joint state not taken as fresh: {problem}', f'{key} stale')
+            # (before the first motion, a DDS match's stall delays states now and then: no fault yet)
+            self.log('error' if self.started else 'info', f'{key}: joint state not taken as fresh: {problem}',
+                     f'{key} stale')
             return
         arm.q = q
         if arm.commanded and not arm.pushed and float(np.abs(q - arm.q_pred).max()) < RETRACK_RAD:

@@ -130,6 +130,10 @@ class Recorder(Node):
         try:
             cls = msg_class(msg_type)
         except VmMsgsError as exc:
+            if not self.count_publishers(name):     # a table topic nobody publishes here (/tf without tf2_msgs)
+                self.get_logger().info(f'{name} not recorded: {exc} (nothing publishes it now; a publisher '
+                                       'that appears is warned about by the graph poll)')
+                return
             self._refuse(name, f'cannot subscribe to {name}: {exc}; not recorded')
             return
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
