@@ -65,7 +65,9 @@ def cli_sets(sets: Iterable[str]) -> list[str]:
 
 
 def load_spec(scenario: str, sets: Sequence[str]) -> launch_spec.LaunchSpec:
-    return launch_spec.apply_sets(launch_spec.load_launch(SCENARIOS[scenario]), list(sets))
+    """The scenario's launch with ``sets``, its KRC ports pinned as vm-launch pins them (a mock arm sends from
+    its remote port + 100, not from a port of the kernel's choice, which could be a bridge's just-freed one)."""
+    return launch_spec.pin_krc_ports(launch_spec.apply_sets(launch_spec.load_launch(SCENARIOS[scenario]), list(sets)))
 
 
 def node_class(executable: str) -> type:

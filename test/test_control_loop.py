@@ -146,3 +146,19 @@ def test_an_arm_out_of_command_mode_or_of_unknown_mode_moves_nothing(status):
     arms = IdealArms(loop)
     ticks = [arms.step(status=status) for _ in range(50)]
     assert all(t.commands is None for t in ticks)
+
+
+def test_a_fade_out_brings_the_task_to_rest_smoothly_while_the_closure_stays_closed():
+    loop, _ = make_loop()
+    arms = IdealArms(loop)
+    for _ in range(1000):
+        arms.step()
+    tau = loop.tau_s
+    loop.fade_out()
+    ticks = [arms.step() for _ in range(int(0.5 / PERIOD) + 50)]       # resume_ramp_s 0.5 s, then some
+    speeds = np.array([max(np.abs(dq).max() for dq in t.commands.values()) for t in ticks])
+    assert all(t.run for t in ticks) and loop.faded_out
+    assert np.abs(np.diff(speeds)).max() < 0.01 * speeds[0]          # no step on the way down
+    assert speeds[-1] < 0.05 * speeds[0]        # the task's motion gone (the null space's slow pull to rest remains)
+    assert loop.tau_s - tau < 0.5                                      # the task's time slowed to a stop
+    assert closure_error_m(loop, arms) < 1e-4

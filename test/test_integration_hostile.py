@@ -27,7 +27,7 @@ Found by these cases and fixed: the two bridges of the stray case printed as the
 now gives the whole GID); the bridges logged nothing when the controller died (now a WARNING at the
 watchdog's trip); the base drove on 2.8-3.0 mm after that death through a 0.1 s heartbeat timeout (now
 0.05 s, the bridges' watchdog, at a 100 Hz heartbeat: 1.7-1.9 mm). Still a strict xfail: the grasp tears
-~4.6 mm after the controller's death, more than the base's travel explains.
+~4.6 mm after the controller's death, as the watchdog freezes the arms' tracking lags in mid-motion.
 
 One cell is shared by the cases (its start is the launch case); the controller's kill comes last. About
 a minute here (the recording 10 s, the cell's start 10 s, the replay 13 s).
@@ -703,9 +703,9 @@ def test_the_controller_killed_the_bridges_log_why_their_arms_hold(killed):
         assert 'watchdog' in line or 'commands' in line, f'{arm}/fri_bridge logged {line!r} after the kill'
 
 
-@pytest.mark.xfail(strict=True, reason='the grasp tears ~4.6 mm from the kill on although the base now stops '
-                                       'with the bridges (0.05 s heartbeat timeout: 1.7-1.9 mm of base travel, '
-                                       'moving 0.076 s after the kill): the rest is not explained yet (the arms\' '
-                                       'own stop? the alignment of odometry and ground truth in the metric?)')
+@pytest.mark.xfail(strict=True, reason='the grasp tears ~4.6 mm from the kill on: a watchdog hold freezes the two '
+                                       'arms\' different tracking lags in mid-motion (1.9-2.3 mm at task speed, the '
+                                       'same as a normal end measured before it got its wind-down), and the base '
+                                       'stops after them (1.7-1.9 mm); without a controller nothing can fade out')
 def test_the_controller_killed_the_grasp_tears_no_more_than_2_mm(killed):
     assert killed.extra['_stop_grasp_m'] <= GRASP_TORN_M, killed.line()

@@ -280,3 +280,15 @@ def test_the_stop_holds_the_cell_first_and_the_summary_counts_what_the_log_says(
                               f'{total_e} error{"s" if total_e != 1 else ""}'), (summary, counts)
     for label, by_severity in counts.items():
         assert f'{label} ' in summary, (label, summary)
+
+
+def test_a_normal_end_winds_the_cell_down_before_the_arms_are_held(launched):
+    """At --duration's end the controller fades the task out and brings the base to rest while the arms
+    keep the chain closed, and holds the arms only then: the grasp scored at every joint state of the
+    bag, the end included, stays within 1.5 mm (holding the arms at once froze 1.9-2.3 mm into it)."""
+    _, out = launched
+    assert 'the task faded out, the base at rest, the closure within 0.3 mm: holding the arms' in out, out[-3000:]
+    line = next(line for line in out.splitlines() if 'grasp error at every joint state' in line)
+    max_mm = float(line.split('max ')[1].split(' mm')[0])
+    print(f'\n[wind-down] {line.strip()}')
+    assert max_mm <= 1.5, line

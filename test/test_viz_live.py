@@ -42,8 +42,10 @@ from vm_control.view.scene_messages import ENTITIES_TOPIC, ERRORS_TOPIC, TRANSFO
 pytestmark = pytest.mark.slow
 
 SCENARIO = SCENARIOS['sim_lwr_pa10_mobile']
-DURATION_S = 20.0
-MISBEHAVE_AFTER_S = 2.0    # [s] after the controller's arms first move (its 'commands fade in' line): past the fade-in
+DURATION_S = 22.0
+# [s] after the controller's arms first move (its 'commands fade in' line): past their fade-in and the base's
+# start, which comes with the task (its 2 s speed ramp)
+MISBEHAVE_AFTER_S = 4.0
 MOVING = 'commands fade in'
 MIN_RATE_HZ = 20.0
 FK_TOL_M = 1e-3

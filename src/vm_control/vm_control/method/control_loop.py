@@ -19,6 +19,7 @@ Messages the loop wants said go to its ``log(level, text, throttle_key)``.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -30,6 +31,7 @@ from vm_control.method.frames import inverse
 from vm_control.method.scenario import Scenario
 from vm_control.method.state_check import JointStateCheck
 from vm_control.method.supervisor import SafetySupervisor
+from vm_description.ramps import quintic
 
 __all__ = ['BridgeStatus', 'ControlLoop', 'ControllerSetup', 'Tick', 'RETRACK_RAD', 'STATUS_COMMAND_TOLERANCE_RAD']
 
@@ -166,6 +168,8 @@ class ControlLoop:
         self.tau_s = 0.0              # trajectory time: advances only while commands run
         self.ticks = 0
         self.step_s = 0.0             # [s] the last controller step's CPU time
+        self.closure_error_m = math.inf   # [m] the closure's position error at the last step
+        self._fade_out_s: float | None = None    # [s] into the task's fade-out at a normal end (None: none)
         self._last_tick_s: float | None = None
         self.last_reason = ''
 
@@ -252,6 +256,23 @@ class ControlLoop:
                          f'(tolerance {STATUS_COMMAND_TOLERANCE_RAD} rad): not taken')
         return False
 
+    def fade_out(self) -> None:
+        """At a normal end: the task fades out over ``resume_ramp_s`` (quintic, as it faded in) while the
+        closure keeps tracking, so the arms come to rest together and no tracking lag is frozen in."""
+        if self._fade_out_s is None:
+            self._fade_out_s = 0.0
+
+    @property
+    def faded_out(self) -> bool:
+        return self._fade_out_s is not None and self._fade_out_s >= self.setup.resume_ramp_s
+
+    def _fade_out_scale(self, dt: float) -> float:
+        if self._fade_out_s is None:
+            return 1.0
+        self._fade_out_s += min(dt, self.period_s)
+        ramp = self.setup.resume_ramp_s
+        return 0.0 if ramp <= 0.0 or self._fade_out_s >= ramp else 1.0 - quintic(self._fade_out_s / ramp)[0]
+
     # ---- the cycle ----
     def tick(self, now_s: float) -> Tick:
         """One cycle at ``now_s`` (monotonic), after the inputs that arrived since the last one."""
@@ -276,10 +297,12 @@ class ControlLoop:
         if not self.started:
             self.controller.start(q1, q2, T_ref, self.setup.scenario.q0_init)
             self.started = True
+        scale = decision.scale * self._fade_out_scale(dt)
         t0 = time.perf_counter()
-        st = self.controller.step(self.tau_s, q1, q2, T_ref, V_ref, dt, decision.scale, decision.closure_scale)
+        st = self.controller.step(self.tau_s, q1, q2, T_ref, V_ref, dt, scale, decision.closure_scale)
         self.step_s = time.perf_counter() - t0
-        self.tau_s += decision.scale * dt
+        self.closure_error_m = st.closure_error_m
+        self.tau_s += scale * dt
         if not (np.isfinite(st.dq1).all() and np.isfinite(st.dq2).all()):
             self.log('error', 'controller produced a non-finite command: holding both arms', None)
             return self._hold('non-finite command', True)

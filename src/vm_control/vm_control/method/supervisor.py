@@ -84,6 +84,11 @@ class SafetySupervisor:
     _ramp_s: float = 0.0          # fade-in time so far: at most one period per tick
     _last_tick_s: float | None = None
 
+    @property
+    def running(self) -> bool:
+        """Whether the last tick let the commands move the arms."""
+        return self._running
+
     def add_source(self, name: str, needs_command_mode: bool, stale_after_s: float | None = None) -> None:
         """A stream to watch. An arm (``stale_after_s`` None) is late after ``stale_cycles`` periods and
         lost after ``loss_after_s``; another source is lost after its ``stale_after_s``."""

@@ -10,8 +10,9 @@ then publishes what the loop decided: both arms' ``velocity_controller/commands`
 vm_msgs_py.serialized) and, every ``state_divider`` ticks, its own state (mechanism reference/actual,
 closure reference/actual, errors; the perturbations applied). Where arm 2 rides on a base, the node
 is the base's heartbeat (``/base/motion_enable``: true while the task runs, false while it holds, at
-every change and every 10 ms, and false on its way out): the base moves only while
-it hears true, so it starts with the task and stops when the controller stops or dies.
+every change and every 10 ms): the base moves only while it hears true, so it starts with the task and
+stops when the controller stops or dies. At a normal end the cell winds down first: the task fades
+out and the base comes to rest while the arms keep the chain closed; only then are the arms held.
 
 Every input has one producer (``producers.<arm>``: the arm's bridge, ``producers.base``: the base;
 vm_msgs_py.producers): while any other publisher is on one of its topics, what is taken from it is
@@ -57,6 +58,9 @@ STATE_DEPTH = 10
 TICKS_THREAD = 'vm-ticks'      # the OS name of the thread that runs the control ticks
 # [s] the base's motion enable: five of them within its 0.05 s timeout (a late one does not stop the base)
 HEARTBEAT_PERIOD_S = 0.01
+WIND_DOWN_S = 2.0            # [s] at a normal end, how long the cell may take to come to rest at most
+BASE_REST_SPEED = 1e-4       # [m/s, rad/s] odometry twist below this: the base is at rest
+CLOSURE_SETTLED_M = 3e-4     # [m] ... and the closure error below this: the grasp as while running
 # the tick thread must not wait a default 5 ms for the GIL whenever the executor thread has work
 GIL_SWITCH_INTERVAL_S = 0.0005
 
@@ -98,6 +102,7 @@ class ControllerNode(Node):
         if self.odom_sub is not None:
             self.producer_checks[('base', 'odom')] = ProducerCheck(self, self.odom_sub.subscription, s.producers['base'])
         self.enabled: bool | None = None  # the base's heartbeat last sent
+        self.base_held = False            # the node is ending: the base is brought to rest first
         self.beats = 0
         self.beat_ticks = max(1, round(HEARTBEAT_PERIOD_S * s.rate_hz))
         self.state_pubs = {key: self.create_publisher(cls, topic_name(key), qos_profile(topic_spec(key).qos_kind))
@@ -305,6 +310,7 @@ class ControllerNode(Node):
         """The base's motion enable: at once when it changes, else every HEARTBEAT_PERIOD_S."""
         if self.base_enable is None:
             return
+        run = run and not self.base_held
         self.beats += 1
         if run != self.enabled or self.beats % self.beat_ticks == 0:
             self.base_enable.publish(Bool(data=run))
@@ -326,8 +332,39 @@ class ControllerNode(Node):
             msg.stamp(stamp_ns)
             self.perturbation_pub.publish(msg.bytes())
 
+    def _wind_down(self) -> None:
+        """At a normal end, the cell comes to rest before the arms are held: the task fades out (as it
+        faded in), the base's motion enable goes false, and the arms keep closing the chain on its
+        odometry until the base is at rest and the closure has settled (at most WIND_DOWN_S). Holding the
+        arms at once would tear the grasp by the base's stopping travel and by the tracking lags of two
+        arms frozen in mid-motion (1.9-2.3 mm measured at the end of the main job before)."""
+        if self.failure is not None or not self._ticks_thread.is_alive() or not self.supervisor.running:
+            return                       # nothing moves (or nothing can be done): hold at once
+        self.loop.fade_out()
+        self.base_held = True
+        deadline, settled_since = time.monotonic() + WIND_DOWN_S, None
+        while time.monotonic() < deadline:
+            now = time.monotonic()
+            if self.loop.faded_out and self._base_at_rest(now) and self.loop.closure_error_m < CLOSURE_SETTLED_M:
+                settled_since = now if settled_since is None else settled_since
+                if now - settled_since >= 0.03:          # three odometry samples
+                    self.get_logger().info(f'the task faded out, the base at rest, the closure within '
+                                           f'{CLOSURE_SETTLED_M * 1e3:g} mm: holding the arms')
+                    return
+            else:
+                settled_since = None
+            time.sleep(0.005)
+        self.get_logger().warning(f'the cell not at rest {WIND_DOWN_S:g} s into its wind-down: holding the arms anyway')
+
+    def _base_at_rest(self, now: float) -> bool:
+        if self.base_enable is None:
+            return True
+        odom = self.loop.odom
+        return odom is not None and now - odom[2] < 0.05 and float(np.abs(odom[1]).max()) < BASE_REST_SPEED
+
     def destroy_node(self) -> None:
         if hasattr(self, '_stop_ticks'):
+            self._wind_down()
             self._stop_loop()
             self._stop_motion()
         for tap in self.cmd_taps.values():
