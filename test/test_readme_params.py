@@ -1,4 +1,4 @@
-"""The README's parameter tables are the nodes' own tables (vm_msgs_py.params), not a copy that drifts."""
+"""The README says what the code is: its parameter tables are the nodes' own, its module tables name every module."""
 
 from __future__ import annotations
 
@@ -15,3 +15,18 @@ def test_the_readme_shows_the_controllers_and_the_base_mocks_parameter_tables():
     controller = markdown_table(parameters(load_scenario(CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml')))
     assert controller in readme
     assert markdown_table(PARAMETERS) in readme
+
+
+def test_the_readme_maps_every_module_of_vm_control():
+    """The README's module tables name every module of vm_control, room by room: a new module is placed."""
+    readme = (REPO / 'README.md').read_text()
+    root = REPO / 'src' / 'vm_control' / 'vm_control'
+    missing = []
+    for path in sorted(root.rglob('*.py')):
+        if path.stem == '__init__':
+            continue
+        rel = path.relative_to(root)
+        name = rel.name if rel.parent.name == 'method' else str(rel)   # the method's table is vm_control/method/
+        if f'`{name}`' not in readme:
+            missing.append(str(rel))
+    assert not missing, missing
