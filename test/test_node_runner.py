@@ -61,3 +61,24 @@ def test_a_misspelt_parameter_is_refused_with_the_valid_names_and_the_effective_
     good = subprocess.run([sys.executable, '-c', code, '--ros-args', '-p', 'task_kp:=7.0'],
                           capture_output=True, text=True, timeout=60, env=env)
     assert 'task_kp=7.0' in good.stderr and 'parameters: ' in good.stderr, good.stderr
+
+
+def test_a_sigterm_just_after_the_sigint_does_not_turn_a_clean_stop_into_a_kill():
+    """A supervisor escalating early (SIGTERM 0-100 ms after SIGINT) meets a node that already stops: it
+    ends with 0, not with the default action's 143 (the interpreter's finalization would restore it)."""
+    import signal
+    import time
+    env = localhost_env()
+    codes = []
+    for delay_s in (0.0, 0.02, 0.05, 0.1):
+        proc = subprocess.Popen([sys.executable, '-m', 'vm_fri_mock.base_mock_node', '--ros-args', '-p',
+                                 'heartbeat.required:=false'], stderr=subprocess.PIPE, text=True, env=env)
+        for line in proc.stderr:                       # up: its parameters are logged
+            if 'parameters: ' in line:
+                break
+        proc.send_signal(signal.SIGINT)
+        time.sleep(delay_s)
+        proc.send_signal(signal.SIGTERM)
+        codes.append(proc.wait(timeout=30))
+        proc.stderr.close()
+    assert codes == [0, 0, 0, 0], codes

@@ -120,4 +120,8 @@ def run_node(make_node: Callable[[], Node], name: str, config_errors: Sequence[t
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        # the interpreter's finalization restores the default action for Python-handled signals: a SIGTERM
+        # then (a supervisor escalating just after its SIGINT) would kill a node that stopped cleanly
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_IGN)
     return 0
