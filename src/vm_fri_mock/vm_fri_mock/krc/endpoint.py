@@ -77,9 +77,10 @@ class ArmEndpoint:
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _RCVBUF)
             self.sock.bind((arm.local_host, arm.local_port))
             self.sock.setblocking(False)
-        except OSError:
+        except OSError as err:     # one line that names the arm and the port (a second launch on the same ports?)
             self.sock.close()
-            raise
+            raise OSError(err.errno, f'arm {arm.name}: cannot bind {arm.local_host}:{arm.local_port} '
+                                     f'(local_port): {err.strerror}') from None
         self._kernel_stamps = enable_kernel_stamps(self.sock)   # an answer's arrival whenever the socket is read
         self.seq = 0                           # send_seq_count of the last measurement
         self.remote_seq = 0                    # send_seq_count of the last valid command (msr refl)
