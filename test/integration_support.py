@@ -65,9 +65,11 @@ def cli_sets(sets: Iterable[str]) -> list[str]:
 
 
 def load_spec(scenario: str, sets: Sequence[str]) -> launch_spec.LaunchSpec:
-    """The scenario's launch with ``sets``, its KRC ports pinned as vm-launch pins them (a mock arm sends from
-    its remote port + 100, not from a port of the kernel's choice, which could be a bridge's just-freed one)."""
-    return launch_spec.pin_krc_ports(launch_spec.apply_sets(launch_spec.load_launch(SCENARIOS[scenario]), list(sets)))
+    """The scenario's launch with ``sets``, as vm-launch runs it: its KRC ports pinned (a mock arm sends from its
+    remote port + 100, not from a port of the kernel's choice, which could be a bridge's just-freed one) and
+    every consumer told its producer."""
+    spec = launch_spec.apply_sets(launch_spec.load_launch(SCENARIOS[scenario]), list(sets))
+    return launch_spec.wire_producers(launch_spec.pin_krc_ports(spec))
 
 
 def node_class(executable: str) -> type:

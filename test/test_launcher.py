@@ -7,6 +7,7 @@ and parameters; a process that ignores SIGINT/SIGTERM), not the suite's nodes.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import os
 import pathlib
 import signal
@@ -729,3 +730,19 @@ def test_ctrl_c_at_any_moment_ends_cleanly_without_a_traceback(moment, tmp_path,
     if moment == 'stopping':
         assert '[vm-launch] already stopping (Ctrl-C once more to escalate to SIGTERM, SIGKILL now)' in seen, out
         assert not any(line.startswith('[slow] GOT SIGTERM') for line in seen), out
+
+
+def test_every_consumer_is_told_its_one_producer_as_the_launch_names_them():
+    """wire_producers: the bridges and the base serve the launch's controller, the controller each arm's
+    bridge and the base; a parameter given already wins; a renamed node is still the producer."""
+    spec = launch_spec.load_launch(CONFIG / 'scenarios' / 'sim_lwr_pa10_mobile.yaml')
+    spec = launch_spec.apply_sets(spec, ['vm_controller.producers.base:=/elsewhere/base'])
+    spec = launch_spec.wire_producers(dataclasses.replace(spec, nodes=tuple(
+        dataclasses.replace(n, name='cell_controller') if n.executable == 'vm-controller' else n for n in spec.nodes)))
+    by_label = {n.label: n.parameters for n in spec.nodes}
+    assert by_label['arm1/fri_bridge']['producers.commands'] == '/cell_controller'
+    assert by_label['arm2/fri_bridge']['producers.commands'] == '/cell_controller'
+    assert by_label['base_mock']['producers.motion_enable'] == '/cell_controller'
+    controller = next(n.parameters for n in spec.nodes if n.executable == 'vm-controller')
+    assert controller['producers.arm1'] == '/arm1/fri_bridge' and controller['producers.arm2'] == '/arm2/fri_bridge'
+    assert controller['producers.base'] == '/elsewhere/base'          # the user's own choice stays

@@ -261,6 +261,42 @@ def pin_krc_ports(spec: LaunchSpec) -> LaunchSpec:
     return dataclasses.replace(spec, nodes=tuple(nodes))
 
 
+_CONTROLLER = ('vm_control', 'vm-controller')
+_BASE_MOCK = ('vm_fri_mock', 'vm-base-mock')
+
+
+def _node_fqn(node: NodeSpec) -> str:
+    return node.fully_qualified_name or f'/{node.name}'
+
+
+def wire_producers(spec: LaunchSpec) -> LaunchSpec:
+    """The spec with every consumer of the cell told its one producer, as the launch names them (unless a
+    parameter already does): the bridges and the base mock serve the controller's node, the controller
+    the bridge in each arm's namespace and the base mock (vm_msgs_py.producers). A renamed node is then
+    still the one producer; a node of another launch never is."""
+    nodes = list(spec.nodes)
+    of = lambda kind: [i for i, n in enumerate(nodes) if (n.package, n.executable) == kind]   # noqa: E731
+    controllers, bridges, bases = of(_CONTROLLER), of(_FRI_BRIDGE), of(_BASE_MOCK)
+
+    def give(i: int, name: str, value: str) -> None:
+        if name not in nodes[i].parameters:
+            nodes[i] = dataclasses.replace(nodes[i], parameters={**nodes[i].parameters, name: value})
+
+    if len(controllers) == 1:
+        controller = _node_fqn(nodes[controllers[0]])
+        for i in bridges:
+            give(i, 'producers.commands', controller)
+        for i in bases:
+            give(i, 'producers.motion_enable', controller)
+        for key, arm in zip(('arm1', 'arm2'), spec.arms):
+            serving = [i for i in bridges if (nodes[i].namespace or '').strip('/') == arm]
+            if len(serving) == 1:
+                give(controllers[0], f'producers.{key}', _node_fqn(nodes[serving[0]]))
+        if len(bases) == 1:
+            give(controllers[0], 'producers.base', _node_fqn(nodes[bases[0]]))
+    return dataclasses.replace(spec, nodes=tuple(nodes))
+
+
 def resolve_executable(package: Optional[str], executable: str) -> str:
     """The file ``ros2 run <package> <executable>`` would run; absolute paths are taken as they are.
 

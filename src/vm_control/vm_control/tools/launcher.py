@@ -56,7 +56,7 @@ from typing import IO, Optional, Sequence
 
 from vm_control.errors import VmError
 from vm_control.tools.launch_spec import (RECORDER_LABEL, VIZ_LABEL, VIZ_READY, apply_sets, load_launch,
-                                          node_command, pin_krc_ports, record_command, with_viz)
+                                          node_command, pin_krc_ports, record_command, wire_producers, with_viz)
 from vm_control.tools.proc_cpu import cpu_seconds
 from vm_msgs_py.env import ensure_localhost_discovery, localhost_env
 
@@ -570,7 +570,7 @@ def main(argv: Optional[list[str]] = None) -> int:
             spec = load_launch(args.scenario)
             if args.viz:
                 spec = with_viz(spec, args.viz_host, args.viz_port)
-            spec = pin_krc_ports(apply_sets(spec, args.set))
+            spec = wire_producers(pin_krc_ports(apply_sets(spec, args.set)))
             nodes = [(node.label, node_command(node, params_dir), node.required) for node in spec.nodes]
             record_cmd = None
             if args.record:
