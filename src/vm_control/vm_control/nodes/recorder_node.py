@@ -34,6 +34,7 @@ and exit code 1.
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import threading
@@ -58,7 +59,11 @@ from vm_control.bag import BagError, BagWriter
 
 RECORD_DEPTH = 1000  # subscription history: a backlog the recorder works off, not a loss
 DRAIN_PERIOD_S = 0.02  # [s] how often every subscription is worked off (1000 deep: 2 s at 500 Hz)
-UNCOVERED_POLLS = 2    # graph polls in a row that show a publisher without a tap before a topic is taken directly
+# [s] how long the graph must show a publisher without a tap before a topic is taken directly: a node's
+# endpoints are discovered one by one, and under load its tap's can follow its topic's by a second or more
+# (then taking the topic directly, volatile, lost a bridge's first 1.9 s of joint states in a CI run)
+UNCOVERED_S = 3.0
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'   # rmw's name of an endpoint whose node is not discovered yet
 
 
 @dataclass
@@ -118,6 +123,7 @@ class Recorder(Node):
             kind = QOS_KINDS[table[name].qos_kind]
             self._subscribe(name, table[name].msg_type, kind.reliability, kind.durability)
         self.create_timer(drain_period_s, self.drain)
+        self._uncovered_polls = max(2, math.ceil(UNCOVERED_S / poll_period_s))
         self.create_timer(poll_period_s, self._poll)
         if status_period_s > 0:
             self.create_timer(status_period_s, self._status)
@@ -206,11 +212,12 @@ class Recorder(Node):
     def _check_taps(self) -> None:
         """A tapped topic with a publisher that has no tap is recorded directly from now on."""
         for name, polls in list(self._taps.items()):
-            nodes = {(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(name)}
+            nodes = {(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(name)
+                     if p.node_name != UNKNOWN_NODE}
             tapped = {(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(tap_topic(name))}
             untapped = nodes - tapped
             self._taps[name] = polls = polls + 1 if untapped else 0
-            if polls < UNCOVERED_POLLS:
+            if polls < self._uncovered_polls:
                 continue
             del self._taps[name]
             who = ', '.join(sorted(f"{ns.rstrip('/')}/{n}" for ns, n in untapped))
