@@ -44,7 +44,7 @@ def test_the_named_producer_alone_is_served_and_latched(ros_context, consumer):
 
     node, sub, topic = consumer
     check = ProducerCheck(node, sub, '/vm_controller')
-    assert check.check() == f'no producer on {topic}'
+    assert check.check() == f'no producer on {topic}' and not check.foreign     # a wait, not a fault
     producer, _ = _publisher(ros_context, topic, 'vm_controller')
     _settled(check)
     assert check.latched[0] == '/vm_controller'
@@ -65,6 +65,7 @@ def test_a_second_producer_is_named_beside_the_first_and_refused_until_it_is_gon
     first_gid, second_gid = (part.split(')')[0] for part in said.split('(endpoint ')[1:3])
     assert first_gid != second_gid and len(first_gid) == 47     # the whole GID (16 bytes), dotted
     assert said.endswith(f'only /vm_controller (endpoint {format_endpoint(check.latched[1])}) may publish')
+    assert check.foreign
     check.refuse(3)
     assert check.refused == 3
     second.destroy_node()

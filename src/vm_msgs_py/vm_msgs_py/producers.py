@@ -29,8 +29,6 @@ __all__ = ['ProducerCheck', 'UNKNOWN_NODE', 'format_endpoint']
 
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'   # rmw's node name of an endpoint whose node is not discovered yet
 GRAPH_RETRY_S = 0.05                   # [s] how often an unnamed producer is looked up again
-# what a verdict about another producer says (vm_msgs_py.producers' own texts)
-FOREIGN_MARKS = (' producers on ', ', not its producer ', ' in place of the producer it served')
 GRAPH_RECHECK_S = 0.5                  # [s] ... and a settled verdict (a producer replaced between two checks)
 
 
@@ -64,53 +62,50 @@ class ProducerCheck:
         self._count: Optional[int] = None      # matched publishers at the last verdict
         self._retry_at_s = 0.0                 # [s, monotonic] when the graph is asked again anyway
         self._problem = 'no producer yet'
+        self.foreign = False                    # the verdict is another producer (a fault to count and name),
+                                                # not a wait for the producer (none yet, not named yet, gone)
 
     def check(self) -> str:
         """'' while exactly the latched producer publishes on the topic, else why not (one line that
         names every publisher). Call it after taking: what was taken since the last '' is suspect."""
         count, now = self.subscription.get_publisher_count(), time.monotonic()
         if count != self._count or now >= self._retry_at_s:
-            self._problem, settled = self._judge(count)
+            self._problem, settled, self.foreign = self._judge(count)
             self._count = count
             self._retry_at_s = now + (GRAPH_RECHECK_S if settled else GRAPH_RETRY_S)   # the graph lags a match
         return self._problem
-
-    @property
-    def foreign(self) -> bool:
-        """Whether the last verdict is another producer on the topic (a fault to count and name), not a
-        wait for the producer (none yet, not named yet, gone)."""
-        return any(mark in self._problem for mark in FOREIGN_MARKS)
 
     def refuse(self, n: int = 1) -> None:
         """Count ``n`` messages taken while :meth:`check` said no."""
         self.refused += n
 
-    def _judge(self, count: int) -> tuple[str, bool]:
-        """(why not, or ''; whether the graph agrees with the count, so the verdict holds until it changes)."""
+    def _judge(self, count: int) -> tuple[str, bool, bool]:
+        """(why not, or ''; whether the graph agrees with the count, so the verdict holds until it changes;
+        whether another producer is the reason)."""
         if count == 0:
             return (f'no producer on {self.topic}' if self.latched is None else
-                    f'{self.latched[0]}, the producer of {self.topic}, is gone'), True
+                    f'{self.latched[0]}, the producer of {self.topic}, is gone'), True, False
         endpoints = self.node.get_publishers_info_by_topic(self.topic)
         settled = len(endpoints) == count
         named = [(_fqn(e.node_namespace, e.node_name), bytes(e.endpoint_gid).hex()) for e in endpoints]
         if count > 1 or len(named) > 1:
             listed = ', '.join(f'{name} (endpoint {format_endpoint(gid)})' for name, gid in named)
             return f'{max(count, len(named))} producers on {self.topic}: {listed}; ' \
-                   f'only {self._expected()} may publish', settled
+                   f'only {self._expected()} may publish', settled, True
         if not named:
-            return f'the publisher of {self.topic} is not in the graph yet', False
+            return f'the publisher of {self.topic} is not in the graph yet', False, False
         name, gid = named[0]
         if self.latched is not None:
             if gid == self.latched[1]:       # the endpoint decides: the graph can forget a node's name
-                return '', True
+                return '', True, False
             return f'{name} (endpoint {format_endpoint(gid)}) publishes {self.topic} in place of the producer it served, ' \
-                   f'{self.latched[0]} (endpoint {format_endpoint(self.latched[1])})', True
+                   f'{self.latched[0]} (endpoint {format_endpoint(self.latched[1])})', True, True
         if name.endswith('/' + UNKNOWN_NODE):
-            return f'the publisher of {self.topic} (endpoint {format_endpoint(gid)}) is not named yet', False
+            return f'the publisher of {self.topic} (endpoint {format_endpoint(gid)}) is not named yet', False, False
         if self.producer and name != self.producer:
-            return f'{name} publishes {self.topic}, not its producer {self.producer}', True
+            return f'{name} publishes {self.topic}, not its producer {self.producer}', True, True
         self.latched = (name, gid)
-        return '', True
+        return '', True, False
 
     def _expected(self) -> str:
         if self.latched is not None:
