@@ -153,7 +153,7 @@ def test_losing_one_arm_stops_both_within_three_cycles_and_resumes(rig_factory):
     time.sleep(0.5)
     arm1.publishing = False
     t_stop = time.monotonic()
-    rig.wait(lambda: rig.controller.supervisor.stops >= 1, 5.0, 'a safety stop')
+    rig.wait(lambda: rig.controller.loop.supervisor.stops >= 1, 5.0, 'a safety stop')
     time.sleep(0.3)
     with arm2.lock:
         after = [c for t, c in arm2.commands if t > t_stop]
@@ -182,7 +182,7 @@ def test_arm_leaving_command_mode_stops_both(rig_factory):
     arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
     rig.wait(lambda: moving(arm2), 20.0, 'arm 2 to be commanded')
     arm1.state = 'MON'
-    rig.wait(lambda: rig.controller.supervisor.stops >= 1, 5.0, 'a safety stop')
+    rig.wait(lambda: rig.controller.loop.supervisor.stops >= 1, 5.0, 'a safety stop')
     time.sleep(0.2)
     with arm2.lock:
         assert np.all(arm2.commands[-1][1] == 0.0)
@@ -193,7 +193,7 @@ def test_nan_in_a_joint_state_moves_nothing_and_recovers(rig_factory):
     arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
     rig.wait(lambda: moving(arm2), 20.0, 'arm 2 to be commanded')
     arm1.inject_nan = True
-    rig.wait(lambda: rig.controller.rejected > 0, 5.0, 'a rejected joint state')
+    rig.wait(lambda: rig.controller.loop.rejected > 0, 5.0, 'a rejected joint state')
     time.sleep(0.2)
     with arm1.lock, arm2.lock:
         assert np.all(arm1.commands[-1][1] == 0.0) and np.all(arm2.commands[-1][1] == 0.0)
@@ -208,7 +208,7 @@ def test_a_joint_state_outside_the_limits_moves_nothing_is_counted_and_recovers(
     arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
     rig.wait(lambda: moving(arm2), 20.0, 'arm 2 to be commanded')
     arm1.inject_q = {joint: value}
-    rig.wait(lambda: rig.controller.rejected > 10, 5.0, 'rejected joint states')
+    rig.wait(lambda: rig.controller.loop.rejected > 10, 5.0, 'rejected joint states')
     time.sleep(0.2)
     with arm1.lock, arm2.lock:
         assert np.all(arm1.commands[-1][1] == 0.0) and np.all(arm2.commands[-1][1] == 0.0)
@@ -229,7 +229,7 @@ def test_a_joint_state_that_jumps_faster_than_the_joint_can_move_is_refused(rig_
         t_jump = time.monotonic()
         peak = max(np.abs(c).max() for arm in (arm1, arm2) for _, c in arm.commands[-100:])
     arm1.inject_q = {1: float(q[1] + 0.3)}
-    rig.wait(lambda: rig.controller.rejected > 0, 5.0, 'a rejected joint state')
+    rig.wait(lambda: rig.controller.loop.rejected > 0, 5.0, 'a rejected joint state')
     arm1.inject_q = {}
     time.sleep(0.3)
     with arm1.lock, arm2.lock:
@@ -244,13 +244,13 @@ def test_a_state_stamped_long_ago_or_in_the_future_is_not_fresh(rig_factory, off
     rig = rig_factory(EXP1)
     arm1, arm2 = rig.arms['arm1'], rig.arms['arm2']
     rig.wait(lambda: moving(arm2), 20.0, 'arm 2 to be commanded')
-    stops = rig.controller.supervisor.stops
+    stops = rig.controller.loop.supervisor.stops
     arm1.stamp_offset_s = offset_s
-    rig.wait(lambda: rig.controller.supervisor.stops > stops, 5.0, 'a safety stop')
+    rig.wait(lambda: rig.controller.loop.supervisor.stops > stops, 5.0, 'a safety stop')
     time.sleep(0.2)
     with arm1.lock, arm2.lock:
         assert np.all(arm1.commands[-1][1] == 0.0) and np.all(arm2.commands[-1][1] == 0.0)
-    assert rig.controller.stale_states > 10 and 'state lost' in rig.controller.last_reason
+    assert rig.controller.loop.stale_states > 10 and 'state lost' in rig.controller.loop.last_reason
     arm1.stamp_offset_s = 0.0
     rig.wait(lambda: moving(arm2), 10.0, 'commands to resume')
 

@@ -79,7 +79,7 @@ class Suite:
         order = [self.controller, *(n for k, n in self.nodes.items() if k not in ('vm_controller', 'fri_mock')),
                  self.mock, self.probe]     # destroyed in this order after the test
         spin_nodes(*order, executor='events')
-        wait_for(lambda: self.controller.started, 40.0, description='both arms in command mode, the controller running')
+        wait_for(lambda: self.controller.loop.started, 40.0, description='both arms in command mode, the controller running')
         self.t_cmd = wait_for(lambda: self.probe.errors and self.probe.errors[0][0], 10.0,
                               description='the first controller error row')
 

@@ -130,27 +130,6 @@ class ControllerNode(Node):
         self._ticks_thread = threading.Thread(target=self._run_ticks, name=TICKS_THREAD, daemon=True)
         self._ticks_thread.start()
 
-    @property
-    def supervisor(self):
-        return self.loop.supervisor
-
-    @property
-    def rejected(self) -> int:
-        return self.loop.rejected
-
-    @property
-    def stale_states(self) -> int:
-        return self.loop.stale_states
-
-    @property
-    def started(self) -> bool:
-        return self.loop.started
-
-    @property
-    def last_reason(self) -> str:
-        """Why the arms were held the last time they were."""
-        return self.loop.last_reason
-
     def _log(self, level: str, text: str, throttle_key: str | None) -> None:
         """The loop's messages; one per second per ``throttle_key`` (rclpy throttles per call site)."""
         if throttle_key is not None:
@@ -338,7 +317,7 @@ class ControllerNode(Node):
         odometry until the base is at rest and the closure has settled (at most WIND_DOWN_S). Holding the
         arms at once would tear the grasp by the base's stopping travel and by the tracking lags of two
         arms frozen in mid-motion (1.9-2.3 mm measured at the end of the main job before)."""
-        if self.failure is not None or not self._ticks_thread.is_alive() or not self.supervisor.running:
+        if self.failure is not None or not self._ticks_thread.is_alive() or not self.loop.supervisor.running:
             return                       # nothing moves (or nothing can be done): hold at once
         self.loop.fade_out()
         self.base_held = True
