@@ -90,8 +90,9 @@ class ProducerCheck:
         named = [(_fqn(e.node_namespace, e.node_name), bytes(e.endpoint_gid).hex()) for e in endpoints]
         if count > 1 or len(named) > 1:
             listed = ', '.join(f'{name} (endpoint {format_endpoint(gid)})' for name, gid in named)
+            named_all = not any(name.endswith('/' + UNKNOWN_NODE) for name, _ in named)   # else ask again soon:
             return f'{max(count, len(named))} producers on {self.topic}: {listed}; ' \
-                   f'only {self._expected()} may publish', settled, True
+                   f'only {self._expected()} may publish', settled and named_all, True    # the log then names it
         if not named:
             return f'the publisher of {self.topic} is not in the graph yet', False, False
         name, gid = named[0]
