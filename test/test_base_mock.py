@@ -481,7 +481,9 @@ def test_node_holds_at_start_until_enabled_moves_with_the_heartbeat_and_rests_wi
     node = add(BaseMockNode(context=ctx, parameter_overrides=_params(**{
         'mode': 'circle', 'start.x': START[0], 'start.y': START[1], 'start.theta': START[2],
         'circle.radius': 0.1, 'circle.period_s': 20.0, 'circle.ramp_s': 2.0, 'cmd_vel.timeout_s': 0.2,
-        'producers.motion_enable': '/probe'})))     # the probe stands in for the controller
+        # the probe stands in for the controller; a busy test process's 20 ms beats can come 50 ms apart,
+        # so the timeout is the bound's 0.2 s here (one hold expected: only when the beats stop)
+        'producers.motion_enable': '/probe', 'heartbeat.timeout_s': 0.2})))
     wait_for(lambda: cmd_pub.get_subscription_count() >= 1 and enable_pub.get_subscription_count() >= 1
              and len(got) >= 5, description='discovery, odometry')
     cmd = Twist()
